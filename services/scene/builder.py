@@ -1,0 +1,375 @@
+"""Build the 2D scene (plain numpy data) from a validated scenario.
+
+Geometry, from the paper's Fig. 5: a flat seabed at y = 0 with still water at y = d_w; a
+rubble mound (fixed block) with a seaward slope 1:S and berms; the porous armour layer as the
+outer band of the mound on its seaward berm and slope; the caisson standing on the mound
+crest with its seaward face at x = (x/h_c) h_c; shoreward armour units behind the caisson,
+each dropped onto what lies below it so the start arrangement touches nothing.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, Polygon, box
+
+from services.scene.errors import ScenarioError, ScenarioErrors
+from services.scene.geometry import centroid, ccw, drop_redundant, outward_normals, rotate
+from services.scene.geometry import signed_area
+from services.scene.model import (
+    Block,
+    Gauges,
+    Joint,
+    Material,
+    PorousLayer,
+    Probes,
+    Scene,
+    Wall,
+    Water,
+    Wave,
+)
+from services.scene.schema import Scenario
+from services.scene.shapes import unit_section
+
+LOADED_KINDS = ("caisson", "armour")
+
+
+def _material(sc: Scenario, name: str) -> Material:
+    m = sc.materials[name]
+    return Material(name, m.density_kg_m3, m.young_modulus_Pa, m.poisson_ratio)
+
+
+def _block(name: str, kind: str, vertices: np.ndarray, fixed: bool, material: Material) -> Block:
+    v = ccw(drop_redundant(ccw(vertices)))
+    return Block(name, kind, v, fixed, material, signed_area(v), centroid(v))
+
+
+def _mound_polygon(sc: Scenario) -> np.ndarray:
+    m, c = sc.mound, sc.caisson
+    assert m is not None and c is not None
+    x0 = sc.caisson_x()
+    h = m.height_m
+    x_berm0 = x0 - m.seaward_berm_m
+    x_berm1 = x0 + c.width_m + m.shoreward_berm_m
+    return np.array([
+        [x_berm0 - m.seaward_slope * h, 0.0],
+        [x_berm1 + m.shoreward_slope * h, 0.0],
+        [x_berm1, h],
+        [x_berm0, h],
+    ])
+
+
+def _porous_polygon(sc: Scenario, mound: np.ndarray) -> np.ndarray:
+    """Outer band of thickness T of the mound, on its seaward slope and berm, up to the wall."""
+    pl = sc.porous_layer
+    assert pl is not None
+    x0 = sc.caisson_x()
+    toe, berm0 = mound[0], mound[3]
+    surface = LineString([tuple(toe), tuple(berm0), (x0, berm0[1])])
+    band = surface.buffer(pl.thickness_m, cap_style="flat", join_style="mitre", mitre_limit=10)
+    layer = band.intersection(Polygon(mound)).intersection(box(-1e9, -1e9, x0, 1e9))
+    layer = shapely.set_precision(layer, 1e-9)
+    if not isinstance(layer, Polygon):
+        layer = max(layer.geoms, key=lambda g: g.area)
+    return ccw(drop_redundant(ccw(np.asarray(layer.exterior.coords))))
+
+
+def _envelope(poly: np.ndarray, upper: bool) -> np.ndarray:
+    """Upper (or lower) boundary y(x) of an x-monotone-ish polygon, at its vertex x."""
+    shape = Polygon(poly)
+    xs = np.unique(poly[:, 0])
+    ys = []
+    lo, hi = poly[:, 1].min() - 1.0, poly[:, 1].max() + 1.0
+    for i, x in enumerate(xs):
+        # Nudge the end columns inwards so the vertical line meets the polygon's interior side.
+        xe = x + (1e-9 if i == 0 else -1e-9 if i == len(xs) - 1 else 0.0)
+        cut = shape.intersection(LineString([(xe, lo), (xe, hi)]))
+        b = cut.bounds
+        ys.append(b[3] if upper else b[1])
+    return np.column_stack([xs, ys])
+
+
+def _bed_profile(sc: Scenario, ground: list[np.ndarray]) -> np.ndarray:
+    """Top of the solid ground (seabed, beach, mound) along the domain, x ascending."""
+    length = sc.domain.length_m
+    xs = {0.0, length}
+    for poly in ground:
+        xs.update(float(x) for x in poly[:, 0] if 0 <= x <= length)
+    xs_arr = np.array(sorted(xs))
+    union = shapely.union_all([Polygon(p) for p in ground])
+    ys = []
+    for x in xs_arr:
+        xe = min(max(x, 1e-9), length - 1e-9)
+        cut = union.intersection(LineString([(xe, -1e6), (xe, 1e6)]))
+        ys.append(cut.bounds[3] if not cut.is_empty else 0.0)
+    prof = np.column_stack([xs_arr, ys])
+    # Vertical steps (the beach's end) would give two y at one x: keep the upper envelope.
+    return prof
+
+
+def _solitary_kc(sc: Scenario) -> float:
+    """Keulegan-Carpenter number KC = T_o U_M / (n D50) of Eq. 5, from the solitary wave.
+
+    U_M: crest particle velocity of the solitary wave, sqrt(g d) H/d (Eq. 25, leading order);
+    T_o: its effective period 2 pi / (k c) with k = sqrt(3 H / (4 d^3)) (Eq. 24) and
+    c = sqrt(g (H + d)).
+    """
+    w, pl = sc.wave, sc.porous_layer
+    g = sc.water.gravity_m_s2
+    k = math.sqrt(3 * w.height_m / (4 * w.depth_m**3))
+    c = math.sqrt(g * (w.height_m + w.depth_m))
+    t_o = 2 * math.pi / (k * c)
+    u_m = math.sqrt(g * w.depth_m) * w.height_m / w.depth_m
+    return t_o * u_m / (pl.porosity * pl.d50_m)
+
+
+def forchheimer_coefficients(
+    porosity: float, d50: float, mu1: float, mu2: float, kc: float, rho: float, mu: float
+) -> tuple[float, float]:
+    """A and B of Eq. 4-5 (Van Gent 1996, as written in the paper)."""
+    n = porosity
+    a = mu1 * (1 - n) ** 3 / n**2 * mu / d50**2
+    b = mu2 * (1 + 7.5 / kc) * (1 - n) / n**2 * rho / d50
+    return a, b
+
+
+def _porous_layer(sc: Scenario, mound: np.ndarray) -> PorousLayer:
+    pl = sc.porous_layer
+    assert pl is not None
+    poly = _porous_polygon(sc, mound)
+    kc = pl.keulegan_carpenter if pl.keulegan_carpenter is not None else _solitary_kc(sc)
+    a, b = forchheimer_coefficients(
+        pl.porosity, pl.d50_m, pl.mu1, pl.mu2, kc,
+        sc.water.density_kg_m3, sc.water.dynamic_viscosity_Pa_s,
+    )
+    return PorousLayer(
+        polygon=poly, porosity=pl.porosity, d50=pl.d50_m, mu1=pl.mu1, mu2=pl.mu2,
+        keulegan_carpenter=kc, added_mass=pl.added_mass_CA, A=a, B=b,
+        top=_envelope(poly, upper=True), bottom=_envelope(poly, upper=False),
+    )
+
+
+def _drop(shape: np.ndarray, x: float, obstacles: list[Polygon], gap: float, top: float) -> np.ndarray:
+    """Lower `shape` (lowest point at y = 0, centred on x = 0) at abscissa x until it comes
+    within `gap` of an obstacle; returns the placed vertices."""
+    def placed(y: float) -> np.ndarray:
+        return shape + np.array([x, y])
+
+    def hits(y: float) -> bool:
+        p = Polygon(placed(y)).buffer(gap, join_style="mitre")
+        return any(p.intersects(o) for o in obstacles)
+
+    size = float(np.ptp(shape[:, 1]))
+    hi = top
+    if hits(hi):
+        raise ValueError("no free space above the drop position")
+    step = size / 16.0
+    lo = hi - step
+    while not hits(lo):
+        hi = lo
+        lo -= step
+        if lo < -1e4:
+            raise ValueError("the unit falls through the scene")
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if hits(mid):
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo < 1e-6 * size:
+            break
+    return placed(hi)
+
+
+def _armour_blocks(sc: Scenario, obstacles: list[Polygon]) -> list[np.ndarray]:
+    a, c = sc.armour, sc.caisson
+    assert a is not None and c is not None
+    section = unit_section(a.shape, a.size_m)
+    units: list[np.ndarray] = []
+    if a.positions_m is not None:
+        rots = a.rotations_deg or [0.0] * a.count
+        cen = centroid(section)
+        for (x, y), r in zip(a.positions_m, rots, strict=True):
+            v = rotate(section - cen, math.radians(r), np.zeros(2)) + np.array([x, y])
+            units.append(v)
+        return units
+    width = float(np.ptp(section[:, 0]))
+    pitch = width + a.gap_m
+    x_rear = sc.caisson_x() + c.width_m
+    if a.layout == "row":
+        rows = [a.count]
+    else:  # pyramid: 3-2-1 for six units, against the caisson's rear face
+        n_bottom = 1
+        while n_bottom * (n_bottom + 1) // 2 < a.count:
+            n_bottom += 1
+        rows, left = [], a.count
+        for k in range(n_bottom, 0, -1):
+            take = min(k, left)
+            if take:
+                rows.append(take)
+            left -= take
+    top = sc.caisson_x() and (sc.mound.height_m if sc.mound else 0.0) + c.height_m + 4 * a.size_m
+    placed_polys = list(obstacles)
+    for r, n in enumerate(rows):
+        for k in range(n):
+            x = x_rear + a.gap_m + width / 2 + r * pitch / 2 + k * pitch
+            try:
+                v = _drop(section, x, placed_polys, a.gap_m / 2, top + r * a.size_m)
+            except ValueError as exc:
+                raise ScenarioError(
+                    "armour.layout", f"cannot place armour unit {len(units) + 1}: {exc}"
+                ) from None
+            units.append(v)
+            placed_polys.append(Polygon(v))
+    return units
+
+
+def _probes(blocks: list[Block], spacing: float) -> Probes:
+    pts, nrm, blk, edg, ts, lens = [], [], [], [], [], []
+    for bi, b in enumerate(blocks):
+        if b.kind not in LOADED_KINDS:
+            continue
+        v = b.vertices
+        normals = outward_normals(v)
+        for k in range(len(v)):
+            p0, p1 = v[k], v[(k + 1) % len(v)]
+            edge_len = float(np.linalg.norm(p1 - p0))
+            n_seg = max(1, math.ceil(edge_len / spacing - 1e-9))
+            t = np.linspace(0.0, 1.0, n_seg + 1)
+            d = edge_len / n_seg
+            trib = np.full(n_seg + 1, d)
+            trib[0] = trib[-1] = d / 2
+            pts.append(p0 + t[:, None] * (p1 - p0))
+            nrm.append(np.repeat(normals[k][None, :], n_seg + 1, axis=0))
+            blk.append(np.full(n_seg + 1, bi))
+            edg.append(np.full(n_seg + 1, k))
+            ts.append(t)
+            lens.append(trib)
+    if not pts:
+        empty2 = np.zeros((0, 2))
+        empty = np.zeros(0)
+        return Probes(empty2, empty2.copy(), empty.astype(int), empty.astype(int), empty, empty)
+    return Probes(
+        np.vstack(pts), np.vstack(nrm), np.concatenate(blk).astype(int),
+        np.concatenate(edg).astype(int), np.concatenate(ts), np.concatenate(lens),
+    )
+
+
+def _check_overlaps(blocks: list[Block], key_of: dict[int, str]) -> list[ScenarioError]:
+    errs = []
+    polys = [Polygon(b.vertices) for b in blocks]
+    for i in range(len(blocks)):
+        if not polys[i].is_valid:
+            errs.append(ScenarioError(key_of.get(i, blocks[i].name),
+                                      f"block {blocks[i].name} is not a simple polygon"))
+    for i in range(len(blocks)):
+        for j in range(i):
+            if blocks[i].fixed and blocks[j].fixed:
+                continue
+            inter = polys[i].intersection(polys[j]).area
+            if inter > 1e-9 * min(polys[i].area, polys[j].area):
+                key = key_of.get(i) or key_of.get(j) or blocks[i].name
+                errs.append(ScenarioError(
+                    key, f"{blocks[i].name} overlaps {blocks[j].name} at the start "
+                    f"(overlap area {inter:.4g} m2); expected no overlap"))
+    return errs
+
+
+def build_scene(sc: Scenario, source_text: str = "") -> Scene:
+    """Scenario -> Scene. Raises ScenarioError for geometry that cannot be built."""
+    length = sc.domain.length_m
+    concrete_like = next(iter(sc.materials))
+    ground_mat = _material(sc, concrete_like)
+    blocks: list[Block] = []
+    key_of: dict[int, str] = {}
+    t = sc.domain.seabed_thickness_m
+    blocks.append(_block("seabed", "seabed",
+                         np.array([[0, -t], [length, -t], [length, 0], [0, 0]], float),
+                         True, ground_mat))
+    ground = [blocks[0].vertices]
+    if sc.beach is not None:
+        b = sc.beach
+        x_top = b.toe_x_m + b.slope * b.crest_height_m
+        if x_top <= length:
+            v = np.array([[b.toe_x_m, 0], [length, 0], [length, b.crest_height_m],
+                          [x_top, b.crest_height_m]], float)
+        else:
+            v = np.array([[b.toe_x_m, 0], [length, 0],
+                          [length, (length - b.toe_x_m) / b.slope]], float)
+        blocks.append(_block("beach", "beach", v, True, ground_mat))
+        ground.append(blocks[-1].vertices)
+    porous = None
+    mound = None
+    if sc.mound is not None:
+        mound = _mound_polygon(sc)
+        blocks.append(_block("mound", "mound", mound, True, ground_mat))
+        ground.append(blocks[-1].vertices)
+        if sc.porous_layer is not None:
+            porous = _porous_layer(sc, mound)
+    wall = None
+    if sc.caisson is not None:
+        c = sc.caisson
+        x0 = sc.caisson_x()
+        base = sc.mound.height_m if sc.mound is not None else 0.0
+        v = np.array([[x0, base], [x0 + c.width_m, base], [x0 + c.width_m, base + c.height_m],
+                      [x0, base + c.height_m]], float)
+        blocks.append(_block("caisson", "caisson", v, c.fixed, _material(sc, c.material)))
+        key_of[len(blocks) - 1] = "caisson"
+        wall = Wall(len(blocks) - 1, x0, base, base + c.height_m, c.width_m)
+    if sc.armour is not None and sc.armour.count > 0:
+        obstacles = [Polygon(b.vertices) for b in blocks]
+        units = _armour_blocks(sc, obstacles)
+        mat = _material(sc, sc.armour.material)
+        for i, v in enumerate(units):
+            blocks.append(_block(f"unit{i + 1}", "armour", v, False, mat))
+            key_of[len(blocks) - 1] = (
+                f"armour.positions_m[{i}]" if sc.armour.positions_m is not None else "armour"
+            )
+        for i, v in enumerate(units):
+            lo, hi = v.min(axis=0), v.max(axis=0)
+            if lo[0] < 0 or hi[0] > length:
+                raise ScenarioErrors([ScenarioError(
+                    key_of[len(blocks) - len(units) + i],
+                    f"armour unit {i + 1} spans x = {lo[0]:.2f}..{hi[0]:.2f} m; expected inside "
+                    f"the domain 0..{length} m")])
+    errs = _check_overlaps(blocks, key_of)
+    if errs:
+        raise ScenarioErrors(errs)
+
+    w = sc.wave
+    water = Water(sc.water.density_kg_m3, sc.water.dynamic_viscosity_Pa_s,
+                  sc.water.gravity_m_s2, w.depth_m)
+    gx = sc.gauge_x()
+    gauges = Gauges(tuple(sc.gauges.names[: len(gx)]), np.array(gx, dtype=float))
+    joint = Joint(math.atan(sc.contact.friction_coefficient), sc.contact.cohesion_Pa,
+                  sc.contact.tensile_strength_Pa)
+    return Scene(
+        name=sc.meta.name,
+        scenario=sc,
+        water=water,
+        wave=Wave(w.kind, w.theory, w.height_m, w.depth_m, w.crest_x_m),
+        domain=(0.0, length),
+        blocks=tuple(blocks),
+        joint=joint,
+        probes=_probes(blocks, sc.probes.spacing_m),
+        gauges=gauges,
+        bed=_bed_profile(sc, ground),
+        porous=porous,
+        wall=wall,
+        source_text=source_text,
+    )
+
+
+def load_scene(path, overrides: list[str] | None = None) -> Scene:
+    """Read, validate and build: the one call every solver and the CLI use."""
+    from services.scene.load import parse_scenario_text, read_scenario_text
+
+    text = read_scenario_text(path)
+    sc = parse_scenario_text(text, str(path), overrides)
+    try:
+        return build_scene(sc, text)
+    except ScenarioError as exc:
+        exc.source = str(path)
+        raise

@@ -1,0 +1,27 @@
+"""Scenario section [dda]: numerical settings of the DDA solid unit (owned by services.dda)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class DdaSettings(BaseModel):
+    """Numerical parameters of the DDA block solver (Shi 1992; paper Table 1 for the penalty)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    penalty_N_per_m: float = Field(2e8, gt=0, description="contact penalty spring P (Eq. 21), N/m")
+    time_step_s: float = Field(1e-3, gt=0, le=1.0, description="largest DDA time step, s")
+    min_time_step_s: float = Field(1e-7, gt=0, description="smallest step before giving up, s")
+    max_displacement_ratio: float = Field(
+        0.01, gt=0, le=0.5, description="largest displacement per step / block size (Shi's g2)"
+    )
+    open_close_max_iterations: int = Field(
+        12, ge=1, le=200, description="open-close iterations before the step is cut"
+    )
+    plane: Literal["stress", "strain"] = Field("strain", description="plane stress or strain")
+    contact_range_ratio: float = Field(
+        0.02, gt=0, le=0.5, description="contact search distance / block size"
+    )
