@@ -16,8 +16,14 @@ import shapely
 from shapely.geometry import LineString, Polygon, box
 
 from services.scene.errors import ScenarioError, ScenarioErrors
-from services.scene.geometry import centroid, ccw, drop_redundant, outward_normals, rotate
-from services.scene.geometry import signed_area
+from services.scene.geometry import (
+    ccw,
+    centroid,
+    drop_redundant,
+    outward_normals,
+    rotate,
+    signed_area,
+)
 from services.scene.model import (
     Block,
     Gauges,
@@ -151,7 +157,9 @@ def _porous_layer(sc: Scenario, mound: np.ndarray) -> PorousLayer:
     )
 
 
-def _drop(shape: np.ndarray, x: float, obstacles: list[Polygon], gap: float, top: float) -> np.ndarray:
+def _drop(
+    shape: np.ndarray, x: float, obstacles: list[Polygon], gap: float, top: float
+) -> np.ndarray:
     """Lower `shape` (lowest point at y = 0, centred on x = 0) at abscissa x until it comes
     within `gap` of an obstacle; returns the placed vertices."""
     def placed(y: float) -> np.ndarray:

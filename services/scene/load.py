@@ -45,7 +45,11 @@ def _from_validation_error(exc: ValidationError) -> list[ScenarioError]:
         elif kind == "missing":
             msg = "missing: this key is required"
         else:
-            msg = f"got {_short(e['input'])}; expected {e['msg'].lower()}"
+            text = e["msg"]
+            for prefix in ("Input should be ", "Value error, "):
+                if text.startswith(prefix):
+                    text = text[len(prefix):]
+            msg = f"got {_short(e['input'])}; expected {text}"
         errors.append(ScenarioError(key, msg))
     return errors
 

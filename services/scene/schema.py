@@ -247,7 +247,8 @@ def check_scenario(sc: Scenario) -> list[ScenarioError]:
                 f"{w.depth_m} m: expected a caisson whose crest is above water",
             )
         if base >= w.depth_m:
-            err("mound.height_m", f"got {base} m; expected below the still water depth {w.depth_m} m")
+            err("mound.height_m",
+                f"got {base} m; expected below the still water depth {w.depth_m} m")
         if sc.mound is not None:
             m = sc.mound
             toe = x0 - m.seaward_berm_m - m.seaward_slope * m.height_m

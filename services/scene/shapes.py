@@ -55,13 +55,14 @@ def tetrapod(height: float) -> np.ndarray:
     """Side view of a standing tetrapod: upright leg, two outward legs, a foreshortened stub."""
     leg = 0.75 * height
     w_root, w_tip = 0.46 * height, 0.28 * height
-    down = math.atan2(1.0 / 3.0, math.sqrt(8.0) / 3.0 * math.sin(math.radians(120.0)))
+    # A standing leg's unit vector seen across the viewing axis: (sqrt(8)/3 sin 120, -1/3).
+    across, drop = math.sqrt(8.0) / 3.0 * math.sin(math.radians(120.0)), 1.0 / 3.0
+    down = math.atan2(drop, across)
+    seen = leg * math.hypot(across, drop)  # projected length of an outward leg
     parts = [
         _leg(math.pi / 2, leg, w_root, w_tip),
-        _leg(-down, leg * math.hypot(1 / 3, math.sqrt(8) / 3 * math.sin(math.radians(120))),
-             w_root, w_tip),
-        _leg(math.pi + down, leg * math.hypot(1 / 3, math.sqrt(8) / 3 * math.sin(math.radians(120))),
-             w_root, w_tip),
+        _leg(-down, seen, w_root, w_tip),
+        _leg(math.pi + down, seen, w_root, w_tip),
         _leg(-math.pi / 2, leg / 3.0, w_root, w_tip),
     ]
     shape = shapely.union_all(parts)

@@ -1,0 +1,36 @@
+# Two entry points on a fresh Debian machine: `make demo` and `make test`.
+# Both create the virtual environment in .venv and install the project into it first.
+
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed-stamp
+DEMO_SCENARIO := scenarios/paper-caisson.toml
+DEMO_OUT := out/paper-caisson
+
+.PHONY: venv demo test lint clean
+
+$(STAMP): pyproject.toml
+	@$(PY) -m venv $(VENV) 2>/dev/null || { \
+	  echo "python3 -m venv failed: installing python3-venv (Debian)"; \
+	  apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y python3-venv && \
+	  $(PY) -m venv $(VENV); }
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@touch $(STAMP)
+
+venv: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/cosim scene $(DEMO_SCENARIO) --plot $(DEMO_OUT)/scene.png
+	@echo "demo: the scene drawing is in $(DEMO_OUT)/scene.png"
+
+test: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/python -m pytest
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+clean:
+	rm -rf $(VENV) out build *.egg-info .pytest_cache .ruff_cache
