@@ -196,3 +196,11 @@ def test_explicit_positions_and_bed_profile() -> None:
     assert scene.bed_level(toe - 1.0) == pytest.approx(0.0)
     assert scene.bed_level(toe + 2.0) == pytest.approx(1.0)
     assert scene.bed_level(sc.caisson_x() - 0.5) == pytest.approx(3.0)
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_resolved_scenario_round_trips_through_toml(path: Path) -> None:
+    from services.scene.load import load_scenario, scenario_to_toml
+
+    sc = load_scenario(path, ["armour.shape=tetrapod"] if "paper" in path.stem else [])
+    assert parse_scenario_text(scenario_to_toml(sc)) == sc

@@ -123,3 +123,11 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scena
     """Read and validate a scenario file."""
     text = read_scenario_text(path)
     return parse_scenario_text(text, str(path), overrides)
+
+
+def scenario_to_toml(sc) -> str:
+    """The resolved scenario (after overrides and defaults) as TOML text that loads back to an
+    equal Scenario: what a remote unit or a replay rebuilds its scene from."""
+    import tomli_w
+
+    return tomli_w.dumps(sc.model_dump(mode="json", exclude_none=True))
