@@ -1,0 +1,1 @@
+"""`cosim` subcommands of the orchestrator: run, inspect, replay, report."""

@@ -1,0 +1,163 @@
+"""MCAP logger: every exchanged signal of every window, as JSON with JSON-Schema channels, in
+a zstd-compressed, indexed MCAP file. The blocks are also written as Foxglove SceneUpdate line
+loops (x -> x, y -> z, so Foxglove's 3D panel shows the section upright).
+
+The file is finished by `finish()`, which the runner calls however the run ends; a window is
+written only once it is accepted, so the file holds exactly the completed windows."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import IO
+
+import numpy as np
+from mcap.writer import CompressionType, Writer
+
+from orchestrator.observers.base import RunInfo, RunStatus
+from orchestrator.observers.schemas import CHANNELS
+from orchestrator.record import WindowRecord
+
+_dumps = json.JSONEncoder(separators=(",", ":"), check_circular=False, allow_nan=False).encode
+
+
+def ns(t: float) -> int:
+    return round(t * 1e9)
+
+
+def placed(vertices: np.ndarray, centroid: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """Block vertices moved by a pose (dx, dy, rotation about the initial centroid)."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    d = vertices - centroid
+    return np.column_stack([c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1]]) + (
+        centroid + pose[:2]
+    )
+
+
+_COLORS = {"seabed": (0.45, 0.4, 0.3), "beach": (0.8, 0.7, 0.5), "mound": (0.5, 0.45, 0.4),
+           "caisson": (0.7, 0.7, 0.75), "armour": (0.9, 0.6, 0.2)}
+_IDENTITY = {"position": {"x": 0.0, "y": 0.0, "z": 0.0},
+             "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
+
+
+def _entity(t: float, eid: str, pts: np.ndarray, color: tuple[float, float, float],
+            loop: bool = True, thickness: float = 0.1) -> dict:
+    tn = ns(t)
+    r, g, b = color
+    line = {"type": 1 if loop else 0, "pose": _IDENTITY, "thickness": thickness,
+            "scale_invariant": False,
+            "points": [{"x": x, "y": 0.0, "z": y} for x, y in pts.tolist()],
+            "color": {"r": r, "g": g, "b": b, "a": 1.0}, "colors": [], "indices": []}
+    return {"timestamp": {"sec": tn // 10**9, "nsec": tn % 10**9}, "frame_id": "world",
+            "id": eid, "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False,
+            "metadata": [], "arrows": [], "cubes": [], "spheres": [], "cylinders": [],
+            "lines": [line], "triangles": [], "texts": [], "models": []}
+
+
+def scene_message(info: RunInfo) -> dict:
+    sc = info.scene
+    pr = sc.probes
+    w = sc.wall
+    return {
+        "name": sc.name, "scenario_toml": info.scenario_text, "n_windows": info.n_windows,
+        "window_s": info.window_s, "scheme": info.scheme, "mode": info.mode,
+        "units": info.units, "still_level": sc.water.still_level,
+        "blocks": [{"name": b.name, "kind": b.kind, "fixed": b.fixed, "mass": b.mass,
+                    "centroid": b.centroid.tolist(), "vertices": b.vertices.tolist()}
+                   for b in sc.blocks],
+        "probes": {"points": pr.points.tolist(), "normals": pr.normals.tolist(),
+                   "block": pr.block.tolist(), "edge": pr.edge.tolist(),
+                   "length": pr.length.tolist()},
+        "gauges": {"names": list(sc.gauges.names), "x": sc.gauges.x.tolist()},
+        "wall": None if w is None else {"block": w.block, "x": w.x, "y_base": w.y_base,
+                                        "y_top": w.y_top, "width": w.width},
+        "bed": sc.bed.tolist(),
+    }
+
+
+class McapLogger:
+    """Observer writing run.mcap; `blocks_every` thins the Foxglove block stream."""
+
+    def __init__(self, path: str | Path, blocks_every: int = 1) -> None:
+        self.path = Path(path)
+        self.blocks_every = max(1, blocks_every)
+        self._f: IO[bytes] | None = None
+        self._w: Writer | None = None
+        self._chan: dict[str, int] = {}
+        self._seq = 0
+
+    # -- writing helpers
+    def _emit(self, topic: str, t: float, payload: dict) -> None:
+        tn = ns(t)
+        assert self._w is not None
+        self._w.add_message(self._chan[topic], log_time=tn, publish_time=tn,
+                            data=_dumps(payload).encode(), sequence=self._seq)
+        self._seq += 1
+
+    def start(self, info: RunInfo) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._f = open(self.path, "wb")
+        self._w = Writer(self._f, compression=CompressionType.ZSTD)
+        self._w.start(profile="", library="breakwater-cosim")
+        ids: dict[str, int] = {}
+        for topic, (name, schema) in CHANNELS.items():
+            if name not in ids:
+                ids[name] = self._w.register_schema(name=name, encoding="jsonschema",
+                                                    data=json.dumps(schema).encode())
+            self._chan[topic] = self._w.register_channel(topic=topic, message_encoding="json",
+                                                         schema_id=ids[name])
+        sc = info.scene
+        self._blocks = [(i, b) for i, b in enumerate(sc.blocks) if not b.fixed]
+        self._emit("/scene", 0.0, scene_message(info))
+        fixed = [_entity(0.0, b.name, b.vertices, _COLORS.get(b.kind, (0.5, 0.5, 0.5)))
+                 for b in sc.blocks if b.fixed]
+        fixed.append(_entity(0.0, "still-water", np.array(
+            [[sc.domain[0], sc.water.still_level], [sc.domain[1], sc.water.still_level]]),
+            (0.2, 0.4, 0.9), loop=False, thickness=0.05))
+        self._emit("/scene/geometry", 0.0, {"deletions": [], "entities": fixed})
+
+    def window(self, rec: WindowRecord) -> None:
+        t = rec.t_end
+        k = rec.index
+        self._emit("/fluid/pressure", t, {"window": k, "t": t,
+                                          "pressure": rec.pressure.tolist()})
+        self._emit("/fluid/eta", t, {"window": k, "t": t, "eta": rec.eta.tolist(),
+                                     "velocity": rec.velocity.tolist()})
+        self._emit("/dda/pose", t, {"window": k, "t": t, "pose": rec.pose.tolist()})
+        c = rec.contacts
+        if c is not None:
+            self._emit("/dda/contacts", t, {
+                "window": k, "t": t, "points": np.asarray(c["points"]).tolist(),
+                "blocks": np.asarray(c["blocks"]).astype(int).tolist(),
+                "normal_force": np.asarray(c["normal_force"]).tolist(),
+                "shear_force": np.asarray(c["shear_force"]).tolist(),
+                "state": np.asarray(c["state"]).astype(int).tolist()})
+        if k % self.blocks_every == 0:
+            ents = [_entity(t, b.name, placed(b.vertices, b.centroid, rec.pose[i]),
+                            _COLORS.get(b.kind, (0.5, 0.5, 0.5))) for i, b in self._blocks]
+            self._emit("/dda/blocks", t, {"deletions": [], "entities": ents})
+        w = rec.wall
+        self._emit("/coupling/window", t, {
+            "window": k, "t": t, "t_start": rec.t, "dt": rec.dt,
+            "iterations": rec.iterations, "residual_pose": rec.residual_pose,
+            "residual_pressure": rec.residual_pressure, "converged": rec.converged,
+            "pressure_from_window": rec.pressure_from,
+            "wall_s": {"fluid": w.get("fluid", 0.0), "dda": w.get("dda", 0.0),
+                       "save_restore": w.get("save_restore", 0.0),
+                       "orchestrator": w.get("orchestrator", 0.0)}})
+        self._last_t = t
+
+    def finish(self, status: RunStatus) -> None:
+        if self._w is None:
+            return
+        try:
+            self._emit("/run/status", getattr(self, "_last_t", 0.0), {
+                "status": status.status, "windows": status.windows, "message": status.message,
+                "unit": status.unit, "signal": status.signal, "window": status.window,
+                "wall_s": status.wall_s})
+            self._w.finish()
+        finally:
+            assert self._f is not None
+            self._f.close()
+            self._w = None

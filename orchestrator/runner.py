@@ -1,0 +1,191 @@
+"""The lockstep loop: set the units up, advance them window by window with a coupling
+algorithm, hand every accepted window to the observers, and always tell the observers how
+the run ended (completed, failed, interrupted), so the MCAP file is always finished."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from orchestrator.coupling import Coupled, CouplingAlgorithm, make_algorithm
+from orchestrator.errors import RunFailure, SignalError
+from orchestrator.guard import GuardedUnit
+from orchestrator.observers.base import Observer, RunInfo, RunStatus
+from orchestrator.record import WindowRecord
+from services.protocol.unit import ETA, POSE, PRESSURE, VELOCITY, Ports, Unit
+from services.scene.errors import ScenarioError
+from services.scene.model import Scene
+
+CONTACT_KEYS = ("points", "blocks", "normal_force", "shear_force", "state")
+
+
+@dataclass
+class RunOutcome:
+    status: RunStatus
+    failure: RunFailure | None
+    wall_s: float
+    step_s: dict[str, float]  # total step wall time per unit
+
+
+def window_count(duration_s: float, window_s: float) -> int:
+    n = duration_s / window_s
+    if abs(n - round(n)) > 1e-6 * max(1.0, n):
+        raise ScenarioError(
+            "coupling.window_s",
+            f"duration {duration_s:g} s is not a whole number of windows of {window_s:g} s",
+        )
+    return round(n)
+
+
+def _setup(name: str, unit: Unit, scene: Scene) -> Ports:
+    try:
+        return unit.setup(scene)
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException as exc:
+        raise RunFailure(name, "setup", 0, 0.0, 0.0, f"{type(exc).__name__}: {exc}") from exc
+
+
+def _check_ports(scene: Scene, pf: Ports, pd: Ports) -> None:
+    want = {PRESSURE: (scene.probes.count,), POSE: (scene.n_blocks, 3)}
+    for unit, ports, sig in (("fluid", pf, PRESSURE), ("dda", pd, POSE)):
+        try:
+            shape = tuple(ports.output(sig).shape)
+        except StopIteration:
+            raise RunFailure(unit, sig, 0, 0.0, 0.0, "not among the unit's outputs") from None
+        if shape != want[sig]:
+            raise RunFailure(unit, sig, 0, 0.0, 0.0,
+                             f"declares shape {shape}; the scene needs {want[sig]}")
+
+
+def _contacts(dda: GuardedUnit) -> dict[str, np.ndarray] | None:
+    fn = getattr(dda.unit, "contact_state", None)
+    if fn is None:
+        return None
+    try:
+        c = fn()
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException as exc:
+        raise SignalError(dda.name, "contacts", f"{type(exc).__name__}: {exc}") from exc
+    out = {}
+    for k in CONTACT_KEYS:
+        a = np.asarray(c[k])
+        if a.dtype.kind == "f" and not np.isfinite(a).all():
+            raise SignalError(dda.name, f"contacts.{k}", "NaN or Inf in the contact state")
+        out[k] = a
+    return out
+
+
+def run_coupled(
+    scene: Scene,
+    fluid: Unit,
+    dda: Unit,
+    observers: Sequence[Observer] = (),
+    algorithm: CouplingAlgorithm | None = None,
+    scenario_text: str = "",
+) -> RunOutcome:
+    """Run the scene's [coupling] settings to the end or to the first failure.
+
+    Raises KeyboardInterrupt after finishing the observers; returns the outcome otherwise."""
+    cs = scene.scenario.coupling
+    dt = cs.window_s
+    n = window_count(cs.duration_s, dt)
+    alg = algorithm or make_algorithm(cs)
+    t_run = time.perf_counter()
+    failure: RunFailure | None = None
+    units_info: dict[str, dict[str, str]] = {}
+    gf = gd = None
+    try:
+        pf = _setup("fluid", fluid, scene)
+        units_info["fluid"] = dict(pf.info)
+        pd = _setup("dda", dda, scene)
+        units_info["dda"] = dict(pd.info)
+        _check_ports(scene, pf, pd)
+        gf, gd = GuardedUnit("fluid", fluid, pf), GuardedUnit("dda", dda, pd)
+    except RunFailure as exc:
+        failure = exc
+    info = RunInfo(scene, scenario_text or scene.source_text, n, dt, cs.scheme, cs.mode,
+                   units_info)
+    started: list[Observer] = []
+    done = 0
+    status = "completed"
+    step_s = {"fluid": 0.0, "dda": 0.0}
+    try:
+        for obs in observers:
+            obs.start(info)
+            started.append(obs)
+        if failure is None:
+            assert gf is not None and gd is not None
+            zero = np.zeros((scene.n_blocks, 3))
+            c = Coupled(gf, gd, zero, zero.copy())
+            obs_s = 0.0
+            n_gauges = scene.gauges.count
+            for k in range(n):
+                t = k * dt
+                t0 = time.perf_counter()
+                try:
+                    res = alg.advance(c, k, t, dt)
+                    alg.accept(c, res)
+                    contacts = _contacts(gd)
+                except SignalError as exc:
+                    raise RunFailure(exc.unit, exc.signal, k, t, dt, exc.message) from exc
+                fs, fr = gf.take_times()
+                ds, dr = gd.take_times()
+                step_s["fluid"] += fs
+                step_s["dda"] += ds
+                orch = time.perf_counter() - t0 - fs - fr - ds - dr + obs_s
+                fo = res.fluid_out
+                rec = WindowRecord(
+                    index=k, t=t, dt=dt, pressure=fo[PRESSURE],
+                    eta=fo.get(ETA, np.zeros(n_gauges)),
+                    velocity=fo.get(VELOCITY, np.zeros((n_gauges, 2))),
+                    pose=res.dda_out[POSE], pose_in=res.pose_in, pressure_from=res.pressure_from,
+                    iterations=res.iterations, residual_pose=res.residual_pose,
+                    residual_pressure=res.residual_pressure, converged=res.converged,
+                    contacts=contacts,
+                    wall={"fluid": fs, "dda": ds, "save_restore": fr + dr, "orchestrator": orch},
+                )
+                t1 = time.perf_counter()
+                for obs in started:
+                    obs.window(rec)
+                done = k + 1
+                obs_s = time.perf_counter() - t1
+    except RunFailure as exc:
+        failure = exc
+    except KeyboardInterrupt:
+        status = "interrupted"
+        raise
+    finally:
+        if failure is not None:
+            status = "failed"
+        st = RunStatus(status, done, str(failure) if failure else "",
+                       failure.unit if failure else "", failure.signal if failure else "",
+                       failure.window if failure else -1, time.perf_counter() - t_run)
+        if status == "interrupted":
+            st.message = f"interrupted after {done} windows"
+        finish_error: Exception | None = None
+        for obs in reversed(started):
+            try:
+                obs.finish(st)
+            except Exception as exc:  # finish the others first, then report it
+                finish_error = finish_error or exc
+        for unit in (fluid, dda):
+            try:
+                unit.close()
+            except Exception:
+                pass
+    if finish_error is not None:
+        raise finish_error
+    return RunOutcome(st, failure, st.wall_s, step_s)
+
+
+def n_windows(scene: Scene) -> int:
+    cs = scene.scenario.coupling
+    return window_count(cs.duration_s, cs.window_s)
+
+
+__all__ = ["RunOutcome", "n_windows", "run_coupled", "window_count"]
