@@ -13,6 +13,9 @@ class DdaSettings(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     penalty_N_per_m: float = Field(2e8, gt=0, description="contact penalty spring P (Eq. 21), N/m")
+    shear_penalty_ratio: float = Field(
+        1.0, gt=0, le=10.0, description="shear spring / normal spring P (Shi: 1 or 1/(2(1+nu)))"
+    )
     time_step_s: float = Field(1e-3, gt=0, le=1.0, description="largest DDA time step, s")
     min_time_step_s: float = Field(1e-7, gt=0, description="smallest step before giving up, s")
     max_displacement_ratio: float = Field(
@@ -24,4 +27,18 @@ class DdaSettings(BaseModel):
     plane: Literal["stress", "strain"] = Field("strain", description="plane stress or strain")
     contact_range_ratio: float = Field(
         0.02, gt=0, le=0.5, description="contact search distance / block size"
+    )
+    open_close_tolerance_ratio: float = Field(
+        1e-7, ge=0, le=1e-2,
+        description="hysteresis of the open/close switch, as a fraction of the block size",
+    )
+    angle_tolerance_deg: float = Field(
+        3.0, ge=0, le=30.0,
+        description="angle within which a vertex counts as lying flat on an edge (contact test)",
+    )
+    step_growth: float = Field(
+        1.25, ge=1.0, le=4.0, description="factor by which a cut time step grows back per step"
+    )
+    velocity_ratio: float = Field(
+        1.0, ge=0, le=1.0, description="Shi's dynamic ratio: 1 fully dynamic, 0 static relaxation"
     )

@@ -1,0 +1,157 @@
+"""Global DDA system of Eq. 19-20, assembled from 6x6 submatrices (block sparse).
+
+Diagonal blocks: elastic stiffness plus the inertia term 2M/dt^2 of Eq. 18. Contacts add,
+for a vertex P of block i against an edge of block j (Eq. 21 with the penalty P):
+normal spring  P gn gn^T,  shear spring  Ks gs gs^T (locked),  and for a sliding contact the
+Coulomb force mu N along the edge with N = -P d taken implicitly (a non-symmetric term
+-sgn mu P gs gn^T), where gn = (T_i(P)^T n, -T_j(X)^T n) and gs likewise with the edge
+tangent s. Fixed blocks carry no unknowns: their parts of the contact terms are dropped.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import spsolve
+
+DENSE_LIMIT = 96  # unknowns up to which a dense LU beats the sparse solver
+
+
+@nb.njit(cache=True)
+def contact_vectors(fo_t, fo_l, fo_nx, fo_ny, px, py, bv, be, cen, edge_x, edge_y):
+    """gn, gs (m, 12): generalised normal and shear directions of each vertex-edge contact."""
+    m = bv.shape[0]
+    gn = np.empty((m, 12))
+    gs = np.empty((m, 12))
+    for c in range(m):
+        nx, ny = fo_nx[c], fo_ny[c]
+        sx, sy = -ny, nx
+        xi = px[c] - cen[bv[c], 0]
+        yi = py[c] - cen[bv[c], 1]
+        # contact point on the edge: q0 + t L s
+        qx = edge_x[c] + fo_t[c] * fo_l[c] * sx
+        qy = edge_y[c] + fo_t[c] * fo_l[c] * sy
+        xj = qx - cen[be[c], 0]
+        yj = qy - cen[be[c], 1]
+        for k in range(2):
+            fx = nx if k == 0 else sx
+            fy = ny if k == 0 else sy
+            g = gn if k == 0 else gs
+            g[c, 0] = fx
+            g[c, 1] = fy
+            g[c, 2] = -yi * fx + xi * fy
+            g[c, 3] = xi * fx
+            g[c, 4] = yi * fy
+            g[c, 5] = 0.5 * (yi * fx + xi * fy)
+            g[c, 6] = -fx
+            g[c, 7] = -fy
+            g[c, 8] = -(-yj * fx + xj * fy)
+            g[c, 9] = -xj * fx
+            g[c, 10] = -yj * fy
+            g[c, 11] = -0.5 * (yj * fx + xj * fy)
+    return gn, gs
+
+
+@nb.njit(cache=True)
+def _contact_block(gn, gs, ann, ass, asn, c, a, b):
+    """6x6 block (a, b in {0, 1}: vertex side, edge side) of contact c's matrix."""
+    out = np.empty((6, 6))
+    for r in range(6):
+        nr = gn[c, 6 * a + r]
+        sr = gs[c, 6 * a + r]
+        for q in range(6):
+            nq = gn[c, 6 * b + q]
+            sq = gs[c, 6 * b + q]
+            out[r, q] = ann[c] * nr * nq + sr * (ass[c] * sq + asn[c] * nq)
+    return out
+
+
+@nb.njit(cache=True)
+def contact_rhs(gn, gs, ann, ass, asn, d0, ds0, bv, be, midx, rhs):
+    """Adds -ann d0 gn - (ass ds0 + asn d0) gs to the right-hand side (n_mov, 6)."""
+    for c in range(bv.shape[0]):
+        if ann[c] == 0.0 and ass[c] == 0.0 and asn[c] == 0.0:
+            continue
+        fs = ass[c] * ds0[c] + asn[c] * d0[c]
+        fn = ann[c] * d0[c]
+        for side in range(2):
+            blk = midx[bv[c]] if side == 0 else midx[be[c]]
+            if blk < 0:
+                continue
+            for r in range(6):
+                rhs[blk, r] -= fn * gn[c, 6 * side + r] + fs * gs[c, 6 * side + r]
+
+
+@nb.njit(cache=True)
+def assemble_dense(kd, gn, gs, ann, ass, asn, bv, be, midx):
+    nm = kd.shape[0]
+    a = np.zeros((6 * nm, 6 * nm))
+    for b in range(nm):
+        a[6 * b:6 * b + 6, 6 * b:6 * b + 6] = kd[b]
+    for c in range(bv.shape[0]):
+        if ann[c] == 0.0 and ass[c] == 0.0 and asn[c] == 0.0:
+            continue
+        ids = (midx[bv[c]], midx[be[c]])
+        for s1 in range(2):
+            i = ids[s1]
+            if i < 0:
+                continue
+            for s2 in range(2):
+                j = ids[s2]
+                if j < 0:
+                    continue
+                a[6 * i:6 * i + 6, 6 * j:6 * j + 6] += _contact_block(gn, gs, ann, ass, asn,
+                                                                      c, s1, s2)
+    return a
+
+
+@nb.njit(cache=True)
+def assemble_coo(kd, gn, gs, ann, ass, asn, bv, be, midx):
+    nm = kd.shape[0]
+    m = bv.shape[0]
+    cap = 36 * (nm + 4 * m)
+    rows = np.empty(cap, np.int64)
+    cols = np.empty(cap, np.int64)
+    vals = np.empty(cap)
+    n = 0
+    for b in range(nm):
+        for r in range(6):
+            for q in range(6):
+                rows[n] = 6 * b + r
+                cols[n] = 6 * b + q
+                vals[n] = kd[b, r, q]
+                n += 1
+    for c in range(m):
+        if ann[c] == 0.0 and ass[c] == 0.0 and asn[c] == 0.0:
+            continue
+        ids = (midx[bv[c]], midx[be[c]])
+        for s1 in range(2):
+            i = ids[s1]
+            if i < 0:
+                continue
+            for s2 in range(2):
+                j = ids[s2]
+                if j < 0:
+                    continue
+                blk = _contact_block(gn, gs, ann, ass, asn, c, s1, s2)
+                for r in range(6):
+                    for q in range(6):
+                        rows[n] = 6 * i + r
+                        cols[n] = 6 * j + q
+                        vals[n] = blk[r, q]
+                        n += 1
+    return rows[:n], cols[:n], vals[:n]
+
+
+def solve(kd, gn, gs, ann, ass, asn, bv, be, midx, rhs) -> np.ndarray:
+    """Assemble Eq. 20 and solve for the step displacements D (n_mov, 6)."""
+    nm = kd.shape[0]
+    if nm == 0:
+        return np.zeros((0, 6))
+    if 6 * nm <= DENSE_LIMIT:
+        a = assemble_dense(kd, gn, gs, ann, ass, asn, bv, be, midx)
+        return np.linalg.solve(a, rhs.reshape(-1)).reshape(nm, 6)
+    rows, cols, vals = assemble_coo(kd, gn, gs, ann, ass, asn, bv, be, midx)
+    a = sp.csc_matrix((vals, (rows, cols)), shape=(6 * nm, 6 * nm))
+    return spsolve(a, rhs.reshape(-1), permc_spec="COLAMD").reshape(nm, 6)
