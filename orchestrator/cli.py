@@ -19,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("orchestrator.commands.run", "run the coupled fluid-DDA co-simulation"),
     "inspect": ("orchestrator.commands.inspect", "list the channels and summary of an MCAP run"),
     "replay": ("orchestrator.commands.replay", "drive a DDA unit from a recorded pressure stream"),
+    "build-fmus": ("fmus.cli", "write the fluid and DDA units as FMI 2.0 co-simulation FMUs"),
     "report": ("orchestrator.commands.report", "draw the plots of an MCAP run"),
 }
 
