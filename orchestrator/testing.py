@@ -109,7 +109,9 @@ class ToySolid:
         self.k = self.mass * (2 * math.pi / self.period) ** 2
         on = self.pr.block == self.wall
         self.lever = np.where(on, -self.pr.normals[:, 0] * self.pr.length, 0.0)
-        self.p0: np.ndarray | None = None
+        w = scene.water
+        p_still = w.density * w.gravity * np.maximum(w.still_level - self.pr.points[:, 1], 0.0)
+        self.f_still = float(self.lever @ p_still)  # carried by the (pre-loaded) spring
         self.x = self.v = 0.0
         return Ports(
             inputs=(Port(PRESSURE, (self.pr.count,), "Pa"),),
@@ -124,9 +126,7 @@ class ToySolid:
 
     def step(self, t: float, dt: float, inputs: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         p = np.asarray(inputs[PRESSURE], float)
-        if self.p0 is None:
-            self.p0 = p.copy()  # the first load is the equilibrium (the spring carries it)
-        f = float(self.lever @ (p - self.p0))
+        f = float(self.lever @ p) - self.f_still
         self.v += dt * (f - self.k * self.x) / self.mass
         self.x += dt * self.v
         return {POSE: self._pose()}
@@ -146,18 +146,19 @@ class ToySolid:
         return [placed(b.vertices, b.centroid, pose[i]) for i, b in enumerate(self.scene.blocks)]
 
     def save(self) -> bytes:
-        return pickle.dumps((self.x, self.v, self.p0))
+        return pickle.dumps((self.x, self.v))
 
     def restore(self, state: bytes) -> None:
-        self.x, self.v, self.p0 = pickle.loads(state)
+        self.x, self.v = pickle.loads(state)
 
     def close(self) -> None:
         pass
 
 
 class Faulty:
-    """Wraps a unit; from step number `at_step` (0-based, counting every step call) it either
-    raises a UnitError (`mode="raise"`) or puts a NaN into output `signal` (`mode="nan"`)."""
+    """Wraps a unit; from step number `at_step` (0-based, counting every step call) it raises
+    a UnitError (`mode="raise"`), puts a NaN into output `signal` (`mode="nan"`) or raises
+    KeyboardInterrupt as Ctrl-C would (`mode="interrupt"`)."""
 
     def __init__(self, inner, name: str, at_step: int, mode: str = "raise",
                  signal: str = PRESSURE) -> None:
@@ -178,6 +179,8 @@ class Faulty:
         if k >= self.at_step:
             if self.mode == "raise":
                 raise UnitError(self.name, f"injected failure at t = {t:g} s")
+            if self.mode == "interrupt":
+                raise KeyboardInterrupt
             out = dict(out)
             a = np.array(out[self.signal], dtype=float)
             a.flat[0] = np.nan
@@ -192,3 +195,43 @@ class Faulty:
 
     def close(self) -> None:
         self.inner.close()
+
+
+def check_run_log(path) -> dict[str, int]:
+    """Validate a run log: every message against its channel's JSON schema, log times
+    non-decreasing per topic and one message per window on the window topics. Returns the
+    message count per topic; raises AssertionError with the first problem."""
+    import json
+
+    import jsonschema
+    from mcap.reader import make_reader
+
+    from orchestrator.observers.schemas import WINDOW_TOPICS
+
+    counts: dict[str, int] = {}
+    last: dict[str, int] = {}
+    windows: dict[str, list[int]] = {}
+    validators: dict[int, jsonschema.protocols.Validator] = {}
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        for schema, channel, msg in reader.iter_messages(log_time_order=False):
+            assert schema is not None and schema.encoding == "jsonschema", channel.topic
+            assert channel.message_encoding == "json", channel.topic
+            if schema.id not in validators:
+                sch = json.loads(schema.data)
+                jsonschema.Draft202012Validator.check_schema(sch)
+                validators[schema.id] = jsonschema.Draft202012Validator(sch)
+            body = json.loads(msg.data)
+            err = next(iter(validators[schema.id].iter_errors(body)), None)
+            assert err is None, f"{channel.topic}: {err.message if err else ''}"
+            topic = channel.topic
+            if topic in WINDOW_TOPICS:
+                assert msg.log_time > last.get(topic, -1), f"{topic}: log time not increasing"
+            assert msg.log_time >= last.get(topic, -1), f"{topic}: log time went back"
+            last[topic] = msg.log_time
+            counts[topic] = counts.get(topic, 0) + 1
+            if topic in WINDOW_TOPICS and "window" in body:
+                windows.setdefault(topic, []).append(body["window"])
+    for topic, ks in windows.items():
+        assert ks == list(range(len(ks))), f"{topic}: windows {ks[:5]}... not 0, 1, 2, ..."
+    return counts

@@ -71,22 +71,23 @@ class IqnIls:
         self.hs.append(hx)
         if len(self.rs) == 1:
             return x + self.omega0 * r
-        V = np.column_stack([r - ri for ri in self.rs[:-1]])
-        W = np.column_stack([hx - hi for hi in self.hs[:-1]])
-        # drop (nearly) linearly dependent columns, the oldest first, via QR
-        keep = np.ones(V.shape[1], bool)
-        while keep.sum() > 0:
-            _, rr = np.linalg.qr(V[:, keep])
+        # columns newest first, at most as many as unknowns
+        prev = list(zip(self.rs[:-1], self.hs[:-1], strict=True))[::-1][: r.size]
+        V = np.column_stack([r - ri for ri, _ in prev])
+        W = np.column_stack([hx - hi for _, hi in prev])
+        # drop (nearly) linearly dependent columns, the oldest first (QR filtering)
+        while V.shape[1] > 0:
+            q, rr = np.linalg.qr(V)
             d = np.abs(np.diag(rr))
-            if d.min() < self.eps * max(d.max(), 1e-300):
-                keep[np.flatnonzero(keep)[int(np.argmin(d))]] = False
-                continue
-            break
-        if not keep.any():
+            bad = np.flatnonzero(d < self.eps * max(float(d.max()), 1e-300))
+            if bad.size == 0:
+                break
+            V = np.delete(V, bad[-1], axis=1)
+            W = np.delete(W, bad[-1], axis=1)
+        if V.shape[1] == 0:
             return x + self.omega0 * r
-        q, rr = np.linalg.qr(V[:, keep])
         c = np.linalg.solve(rr, -(q.T @ r))
-        return hx + W[:, keep] @ c
+        return hx + W @ c
 
 
 def make_accelerator(name: str, omega: float):
