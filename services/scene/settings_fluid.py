@@ -18,3 +18,33 @@ class FluidSettings(BaseModel):
     proceed_outside_validity: bool = Field(
         False, description="run a model even where its validity envelope says it is not valid"
     )
+    # --- reduced models (analytic, sgn) ---
+    inlet: Literal["generate", "absorb", "wall"] = Field(
+        "generate",
+        description="seaward boundary of the SGN model: generate the incident solitary wave "
+        "(Eq. 24-26) and absorb reflected waves, only absorb, or a reflecting wall",
+    )
+    outlet: Literal["wall", "absorb"] = Field(
+        "wall", description="shoreward end of the SGN domain when the scene has no caisson"
+    )
+    inlet_wave: Literal["scene", "sgn_exact"] = Field(
+        "scene",
+        description="profile fed through the inlet: the scene's wave.theory (Eq. 24-26 or "
+        "Grimshaw) or the exact SGN solitary wave",
+    )
+    initial_wave: Literal["sgn_exact", "scene"] = Field(
+        "sgn_exact",
+        description="profile of the part of the wave inside the domain at t = 0: the exact SGN "
+        "solitary wave (a steady solution of the model) or the scene's wave.theory",
+    )
+    dispersion: bool = Field(True, description="SGN dispersive terms (False: shallow water)")
+    breaking: bool = Field(
+        True, description="switch dispersion off locally where the wave front breaks"
+    )
+    breaking_gamma: float = Field(
+        0.6, gt=0, le=5.0,
+        description="breaking onset when |d eta/dt| > gamma sqrt(g h) (Kazolea et al. 2014)",
+    )
+    limiter: Literal["minmod", "vanalbada", "mc"] = Field(
+        "mc", description="slope limiter of the MUSCL reconstruction"
+    )

@@ -1,0 +1,1 @@
+"""Fluid unit: reduced wave models (analytic, Serre-Green-Naghdi) behind the Unit contract."""

@@ -1,0 +1,288 @@
+"""One-dimensional Serre-Green-Naghdi (SGN) model: fully nonlinear, weakly dispersive.
+
+Equations (Seabra-Santos et al. 1987; Lannes & Bonneton 2009), depth h = zeta - b, flux q = h u:
+
+    h_t + q_x = 0
+    q_t + (h u^2 + g h^2 / 2)_x + g h b_x = h a_nh                      (momentum)
+    (h + hT) a_nh = hT[g zeta_x] - hQ(u)                                 (elliptic, per stage)
+    hT w = h b_x^2 w - (h^3/3 w_x)_x + 1/2 (h^2 b_x w)_x - 1/2 h^2 b_x w_x
+    hQ(u) = (2/3 h^3 u_x^2 + 1/2 h^2 u^2 b_xx)_x + b_x (h^2 u_x^2 + h u^2 b_xx)
+
+a_nh is the non-hydrostatic part of the Lagrangian acceleration a = u_t + u u_x = -g zeta_x +
+a_nh. The pressure is p = rho g (zeta - z) + rho [G1 (h^2 - s^2)/2 + G2 (h - s)], s = z - b,
+G1 = -a_x + 2 u_x^2, G2 = b_x a + u^2 b_xx (the same closure gives the momentum equation above).
+
+Numerics: finite volume, MUSCL + hydrostatic reconstruction (Audusse et al. 2004) with an HLL
+flux: well balanced (lake at rest exact) and positive (wet/dry fronts for run-up); the
+dispersive acceleration from a tridiagonal solve in every SSP-RK2 stage (sgn_kernels.py).
+Dispersion is switched off in dry or very shallow cells (h < 1e-3 d) and, for mildly breaking
+waves, where |zeta_t| > gamma sqrt(g h) (Kazolea et al. 2014; off again below gamma/2).
+
+Boundaries: seaward (x = 0) a characteristic boundary that feeds the incident solitary wave of
+Eq. 24-26 (or Grimshaw's, or the exact SGN wave) through the incoming Riemann invariant while
+the outgoing one leaves freely (generating-absorbing), or only absorbing, or a wall.
+Shoreward: the caisson's seaward face (scene.wall.x) as a reflecting wall (ghost cells
+mirrored); with two-way coupling it moves with the caisson's pose: its velocity enters the
+mirrored ghost velocity and its acceleration the elliptic boundary condition a = a_wall, so
+the wall pressure carries the added-mass reaction of the water. Without a wall the domain
+ends at the scene's end (wall or absorbing, fluid.outlet).
+
+Porous layer (Eq. 3-5): the model bed under the layer is the layer's bottom (top of the core)
+and the water column includes the layer; in the fraction f of the column inside the layer
+the extended Forchheimer law acts: (1 + f C_A / n) u_t = (...) - f (A u + B u|u|) / rho,
+with U of Eq. 3 the depth-averaged (filter) velocity. Drag is integrated implicitly (exact
+backward-Euler quadratic). Simplification: the layer's storage porosity is not modelled
+(the column in the layer holds water as open water does).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from services.fluid.models import sgn_kernels as K
+from services.fluid.models.solitary import SolitaryWave
+from services.scene.model import Scene
+
+LIMITERS = {"minmod": 0, "vanalbada": 1, "mc": 2}
+
+
+class SGNModel:
+    """SGN solver on x in [0, wall.x] (or [0, domain end]); see the module docstring."""
+
+    name = "sgn"
+
+    def __init__(self, scene: Scene, two_way: bool = False) -> None:
+        fs = scene.scenario.fluid
+        self.scene = scene
+        self.two_way = two_way
+        self.g = scene.water.gravity
+        self.rho = scene.water.density
+        self.still = scene.water.still_level
+        x1 = scene.wall.x if scene.wall is not None else scene.domain[1]
+        self.x0, self.x1 = 0.0, float(x1)
+        n = max(8, round((self.x1 - self.x0) / fs.cell_size_m))
+        self.n = n
+        self.dx = (self.x1 - self.x0) / n
+        self.xc = self.x0 + (np.arange(n) + 0.5) * self.dx
+        self.cfl = fs.cfl
+        self.limiter = LIMITERS[fs.limiter]
+        self.dispersive = bool(fs.dispersion)
+        self.use_breaking = bool(fs.breaking) and self.dispersive
+        self.gamma = fs.breaking_gamma
+        d = scene.wave.depth
+        self.heps = 1e-8 * d
+        self.hdisp = 1e-3 * d
+        # Bed: the solid ground, with the porous layer's bottom under the layer.
+        b = scene.bed_level(self.xc)
+        self.porous = scene.porous
+        self.ptop = np.full(n, -np.inf)
+        self.pbot = np.full(n, -np.inf)
+        self.ca_n = 0.0
+        self.alpha = self.beta = 0.0
+        if scene.porous is not None:
+            p = scene.porous
+            lo, hi = p.top[0, 0], p.top[-1, 0]
+            inside = (self.xc >= lo) & (self.xc <= hi)
+            top = np.interp(self.xc, p.top[:, 0], p.top[:, 1])
+            bot = np.interp(self.xc, p.bottom[:, 0], p.bottom[:, 1])
+            inside &= top > bot + 1e-9
+            self.ptop[inside] = top[inside]
+            self.pbot[inside] = bot[inside]
+            b = np.where(inside, np.minimum(b, bot), b)
+            self.ca_n = p.added_mass / p.porosity
+            self.alpha = p.A / self.rho
+            self.beta = p.B / self.rho
+        self.b = b
+        self.wall = scene.wall is not None
+        # Boundary kinds: 0 wall, 1 characteristic.
+        self.lk = 0 if fs.inlet == "wall" else 1
+        self.generate = fs.inlet == "generate"
+        if self.wall:
+            self.rk = 0
+        else:
+            self.rk = 0 if fs.outlet == "wall" else 1
+        self.be = np.empty(n + 2 * K.NG)
+        self.be[K.NG:K.NG + n] = b
+        if self.lk == 0:
+            self.be[1], self.be[0] = b[0], b[1]
+        else:
+            self.be[0] = self.be[1] = b[0]
+        if self.rk == 0:
+            self.be[n + 2], self.be[n + 3] = b[n - 1], b[n - 2]
+        else:
+            self.be[n + 2] = self.be[n + 3] = b[n - 1]
+        w = scene.wave
+        inlet_theory = w.theory if fs.inlet_wave == "scene" else "sgn_exact"
+        init_theory = w.theory if fs.initial_wave == "scene" else "sgn_exact"
+        self.inlet_wave = SolitaryWave(inlet_theory, w.height, w.depth, self.g, w.crest_x)
+        self.init_wave = SolitaryWave(init_theory, w.height, w.depth, self.g, w.crest_x)
+        # State.
+        self.t = 0.0
+        eta = self.init_wave.eta(self.xc)
+        h = np.maximum(self.still + eta - b, 0.0)
+        u = np.where(h > self.heps, self.init_wave.u_mean(self.xc), 0.0)
+        u = np.where(b < self.still, u, 0.0)
+        self.h = h
+        self.q = h * u
+        self.breaking = np.zeros(n, dtype=np.bool_)
+        self.wall_dx = 0.0  # wall displacement at the end of the last window
+        self.wall_u = 0.0  # wall velocity at the end of the last window
+        self.wall_a = 0.0  # wall acceleration over the last window
+        self.steps = 0
+
+    # ---- boundary data -------------------------------------------------------------------
+    def _left(self, t: float) -> tuple[float, float]:
+        d0 = self.still - self.b[0]
+        if not self.generate:
+            return d0, 0.0
+        eta = float(self.inlet_wave.eta(self.x0, t))
+        u = float(self.inlet_wave.u_mean(self.x0, t))
+        return d0 + eta, u
+
+    def _right(self) -> tuple[float, float]:
+        return max(self.still - self.b[-1], 0.0), 0.0
+
+    # ---- time stepping ---------------------------------------------------------------------
+    def advance(self, t: float, dt: float, wall_dx: float | None = None) -> None:
+        """Advance from t to t + dt with CFL sub-steps; wall_dx: wall displacement at t + dt."""
+        u0, acc = 0.0, 0.0
+        if self.wall and self.two_way and wall_dx is not None:
+            u_end = (float(wall_dx) - self.wall_dx) / dt
+            acc = (u_end - self.wall_u) / dt
+            u0 = self.wall_u
+        tau = 0.0
+        g = self.g
+        rh, ru = self._right()
+        while tau < dt * (1.0 - 1e-12):
+            s = K.max_speed(self.h, self.q, g, self.heps)
+            dts = self.cfl * self.dx / max(s, 1e-12)
+            rem = dt - tau
+            nsub = max(1, math.ceil(rem / dts - 1e-9))
+            h_step = rem / nsub
+            lh0, lu0 = self._left(t + tau)
+            lh1, lu1 = self._left(t + tau + h_step)
+            rw0 = u0 + acc * tau
+            rw1 = u0 + acc * (tau + h_step)
+            K.rk2_step(self.h, self.q, self.be, self.dx, h_step, g, self.heps, self.hdisp,
+                       self.limiter, self.dispersive, self.breaking, self.lk, lh0, lu0, lh1,
+                       lu1, 0.0, 0.0, self.rk, rh, ru, rh, ru, rw0, rw1, acc, self._porf(),
+                       self.ca_n, self.alpha, self.beta)
+            if self.use_breaking:
+                self._update_breaking(h_step)
+            tau += h_step
+            self.steps += 1
+        if self.wall and self.two_way and wall_dx is not None:
+            self.wall_u = u0 + acc * dt
+            self.wall_a = acc
+            self.wall_dx = float(wall_dx)
+        self.t = t + dt
+        if not np.all(np.isfinite(self.h)):
+            raise FloatingPointError(f"SGN state not finite at t = {self.t:.4f} s")
+
+    def _porf(self) -> np.ndarray:
+        """Fraction of the water column inside the porous layer, per cell."""
+        if self.porous is None:
+            return np.zeros(self.n)
+        zeta = self.h + self.b
+        wet = np.minimum(zeta, self.ptop) - self.pbot
+        with np.errstate(invalid="ignore", divide="ignore"):
+            f = np.where(self.h > self.heps, wet / np.maximum(self.h, self.heps), 0.0)
+        return np.clip(np.nan_to_num(f, nan=0.0, neginf=0.0), 0.0, 1.0)
+
+    def _update_breaking(self, dt: float) -> None:
+        """Breaking onset/termination from |zeta_t| = |q_x| against gamma sqrt(g h)."""
+        q = self.q
+        qx = np.zeros(self.n)
+        qx[1:-1] = (q[2:] - q[:-2]) / (2 * self.dx)
+        c = np.sqrt(self.g * np.maximum(self.h, 0.0))
+        on = np.abs(qx) > self.gamma * c
+        off = np.abs(qx) < 0.5 * self.gamma * c
+        self.breaking = (self.breaking | on) & ~off & (self.h > self.hdisp)
+
+    # ---- diagnostics -----------------------------------------------------------------------
+    @property
+    def zeta(self) -> np.ndarray:
+        return self.h + self.b
+
+    @property
+    def u(self) -> np.ndarray:
+        return np.where(self.h > self.heps, self.q / np.maximum(self.h, self.heps), 0.0)
+
+    def mass(self) -> float:
+        return float(self.h.sum() * self.dx)
+
+    def eta_at(self, x: np.ndarray) -> np.ndarray:
+        return np.interp(x, self.xc, self.zeta) - self.still
+
+    def velocity_at(self, x: np.ndarray) -> np.ndarray:
+        """(u, w): depth-averaged horizontal and vertical velocity (w = u b_x - h u_x / 2)."""
+        u = self.u
+        ux = np.gradient(u, self.dx)
+        bx = np.gradient(self.b, self.dx)
+        w = u * bx - 0.5 * self.h * ux
+        return np.column_stack([np.interp(x, self.xc, u), np.interp(x, self.xc, w)])
+
+    def shoreline(self, h_min: float | None = None) -> float:
+        """Highest wet surface level minus still water (run-up), m."""
+        hm = h_min if h_min is not None else 1e-4 * self.scene.wave.depth
+        wet = self.h > hm
+        return float(self.zeta[wet].max() - self.still) if wet.any() else 0.0
+
+    def nonhydrostatic(self) -> np.ndarray:
+        """a_nh of the current state (one elliptic solve)."""
+        n = self.n
+        dh, dq, anh = np.empty(n), np.empty(n), np.empty(n)
+        lh, lu = self._left(self.t)
+        rh, ru = self._right()
+        K.rhs(self.h, self.q, self.be, self.dx, self.g, self.heps, self.hdisp, self.limiter,
+              self.dispersive, self.breaking, self.lk, lh, lu, 0.0, self.rk, rh, ru,
+              self.wall_u, self.wall_a, self._porf(), self.ca_n, dh, dq, anh)
+        return anh
+
+    def wall_surface(self) -> tuple[float, float]:
+        """(zeta, bed) at the wall face, from the even mirror symmetry (4th-order fit)."""
+        z, b = self.zeta, self.b
+        return (9 * z[-1] - z[-2]) / 8.0, (9 * b[-1] - b[-2]) / 8.0
+
+    def wall_pressure(self, y: np.ndarray) -> np.ndarray:
+        """Gauge pressure on the wall: hydrostatic under the wall surface + SGN correction."""
+        y = np.asarray(y, dtype=float)
+        zw, bw = self.wall_surface()
+        hw = max(zw - bw, 0.0)
+        g1 = 0.0
+        if self.dispersive and hw > self.hdisp:
+            dx = self.dx
+            z = self.zeta
+            anh = self.nonhydrostatic()
+            aw, uw = self.wall_a, self.wall_u
+            ah_x = -self.g * (z[-2] - z[-1]) / dx**2
+            f1, f2 = anh[-1] - aw, anh[-2] - aw
+            anh_x = -(27 * f1 - f2) / (12 * dx)
+            u = self.u
+            v1, v2 = u[-1] - uw, u[-2] - uw
+            ux = -(27 * v1 - v2) / (12 * dx)
+            g1 = -(ah_x + anh_x) + 2 * ux**2
+        s = np.clip(y - bw, 0.0, None)
+        p = self.rho * (self.g * (zw - y) + g1 * (hw**2 - s**2) / 2.0)
+        return np.where(y < zw, p, 0.0)
+
+    def wall_eta(self) -> float:
+        return self.wall_surface()[0] - self.still
+
+    # ---- state -----------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        return {"h": self.h.copy(), "q": self.q.copy(), "breaking": self.breaking.copy(),
+                "t": self.t, "wall_dx": self.wall_dx, "wall_u": self.wall_u,
+                "wall_a": self.wall_a, "steps": self.steps}
+
+    def set_state(self, s: dict) -> None:
+        self.h = np.array(s["h"], dtype=float)
+        self.q = np.array(s["q"], dtype=float)
+        self.breaking = np.array(s["breaking"], dtype=np.bool_)
+        self.t = float(s["t"])
+        self.wall_dx = float(s["wall_dx"])
+        self.wall_u = float(s["wall_u"])
+        self.wall_a = float(s["wall_a"])
+        self.steps = int(s["steps"])
