@@ -3,7 +3,13 @@ a zstd-compressed, indexed MCAP file. The blocks are also written as Foxglove Sc
 loops (x -> x, y -> z, so Foxglove's 3D panel shows the section upright).
 
 The file is finished by `finish()`, which the runner calls however the run ends; a window is
-written only once it is accepted, so the file holds exactly the completed windows."""
+written only once it is accepted, so the file holds exactly the completed windows.
+
+By default the encoding and writing run in a child process (`mcap_writer`), fed with pickled
+window records through a pipe: the orchestrator's cost per window is a pickle and a pipe
+write, and JSON encoding and zstd run on the other core. The child ignores Ctrl-C and, should
+the orchestrator die without calling `finish()`, finishes the file on its own at end of input.
+"""
 
 from __future__ import annotations
 
@@ -76,30 +82,16 @@ def scene_message(info: RunInfo) -> dict:
     }
 
 
-class McapLogger:
-    """Observer writing run.mcap; `blocks_every` thins the Foxglove block stream."""
+class McapEncoder:
+    """Turns run info and window records into JSON messages in an MCAP writer."""
 
-    def __init__(self, path: str | Path, blocks_every: int = 1) -> None:
-        self.path = Path(path)
+    def __init__(self, f: IO[bytes], blocks_every: int = 1) -> None:
         self.blocks_every = max(1, blocks_every)
-        self._f: IO[bytes] | None = None
-        self._w: Writer | None = None
+        self._w = Writer(f, compression=CompressionType.ZSTD)
+        self._w.start(profile="", library="breakwater-cosim")
         self._chan: dict[str, int] = {}
         self._seq = 0
-
-    # -- writing helpers
-    def _emit(self, topic: str, t: float, payload: dict) -> None:
-        tn = ns(t)
-        assert self._w is not None
-        self._w.add_message(self._chan[topic], log_time=tn, publish_time=tn,
-                            data=_dumps(payload).encode(), sequence=self._seq)
-        self._seq += 1
-
-    def start(self, info: RunInfo) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._f = open(self.path, "wb")
-        self._w = Writer(self._f, compression=CompressionType.ZSTD)
-        self._w.start(profile="", library="breakwater-cosim")
+        self._last_t = 0.0
         ids: dict[str, int] = {}
         for topic, (name, schema) in CHANNELS.items():
             if name not in ids:
@@ -107,14 +99,26 @@ class McapLogger:
                                                     data=json.dumps(schema).encode())
             self._chan[topic] = self._w.register_channel(topic=topic, message_encoding="json",
                                                          schema_id=ids[name])
-        sc = info.scene
-        self._blocks = [(i, b) for i, b in enumerate(sc.blocks) if not b.fixed]
-        self._emit("/scene", 0.0, scene_message(info))
-        fixed = [_entity(0.0, b.name, b.vertices, _COLORS.get(b.kind, (0.5, 0.5, 0.5)))
-                 for b in sc.blocks if b.fixed]
-        fixed.append(_entity(0.0, "still-water", np.array(
-            [[sc.domain[0], sc.water.still_level], [sc.domain[1], sc.water.still_level]]),
-            (0.2, 0.4, 0.9), loop=False, thickness=0.05))
+
+    def _emit(self, topic: str, t: float, payload: dict) -> None:
+        tn = ns(t)
+        self._w.add_message(self._chan[topic], log_time=tn, publish_time=tn,
+                            data=_dumps(payload).encode(), sequence=self._seq)
+        self._seq += 1
+
+    def scene(self, msg: dict) -> None:
+        """The /scene message (see scene_message) and the fixed geometry for Foxglove."""
+        self._emit("/scene", 0.0, msg)
+        self._blocks = [(i, np.asarray(b["vertices"], float), np.asarray(b["centroid"], float),
+                         _COLORS.get(b["kind"], (0.5, 0.5, 0.5)), b["name"])
+                        for i, b in enumerate(msg["blocks"]) if not b["fixed"]]
+        fixed = [_entity(0.0, b["name"], np.asarray(b["vertices"], float),
+                         _COLORS.get(b["kind"], (0.5, 0.5, 0.5)))
+                 for b in msg["blocks"] if b["fixed"]]
+        xs = [p[0] for p in msg["bed"]]
+        lvl = msg["still_level"]
+        fixed.append(_entity(0.0, "still-water", np.array([[min(xs), lvl], [max(xs), lvl]]),
+                             (0.2, 0.4, 0.9), loop=False, thickness=0.05))
         self._emit("/scene/geometry", 0.0, {"deletions": [], "entities": fixed})
 
     def window(self, rec: WindowRecord) -> None:
@@ -134,8 +138,8 @@ class McapLogger:
                 "shear_force": np.asarray(c["shear_force"]).tolist(),
                 "state": np.asarray(c["state"]).astype(int).tolist()})
         if k % self.blocks_every == 0:
-            ents = [_entity(t, b.name, placed(b.vertices, b.centroid, rec.pose[i]),
-                            _COLORS.get(b.kind, (0.5, 0.5, 0.5))) for i, b in self._blocks]
+            ents = [_entity(t, name, placed(v, cen, rec.pose[i]), color)
+                    for i, v, cen, color, name in self._blocks]
             self._emit("/dda/blocks", t, {"deletions": [], "entities": ents})
         w = rec.wall
         self._emit("/coupling/window", t, {
@@ -148,16 +152,63 @@ class McapLogger:
                        "orchestrator": w.get("orchestrator", 0.0)}})
         self._last_t = t
 
+    def finish(self, status: dict) -> None:
+        self._emit("/run/status", self._last_t, status)
+        self._w.finish()
+
+
+def status_message(status: RunStatus) -> dict:
+    return {"status": status.status, "windows": status.windows, "message": status.message,
+            "unit": status.unit, "signal": status.signal, "window": status.window,
+            "wall_s": status.wall_s}
+
+
+class McapLogger:
+    """Observer writing run.mcap, in a child process unless `background` is False;
+    `blocks_every` thins the Foxglove block stream."""
+
+    def __init__(self, path: str | Path, blocks_every: int = 1, background: bool = True) -> None:
+        self.path = Path(path)
+        self.blocks_every = max(1, blocks_every)
+        self.background = background
+        self._enc: McapEncoder | None = None
+        self._f: IO[bytes] | None = None
+        self._child = None
+        if background:  # start the writer now: it imports while the units set up
+            from orchestrator.observers.mcap_writer import WriterProcess
+
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._child = WriterProcess(self.path, self.blocks_every)
+
+    def start(self, info: RunInfo) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        msg = scene_message(info)
+        if self._child is not None:
+            self._child.wait_ready()
+            self._child.send(("scene", msg))
+            return
+        self._f = open(self.path, "wb")
+        self._enc = McapEncoder(self._f, self.blocks_every)
+        self._enc.scene(msg)
+
+    def window(self, rec: WindowRecord) -> None:
+        if self._child is not None:
+            from orchestrator.observers.mcap_writer import pack_record
+
+            self._child.send(("window", pack_record(rec)))
+        elif self._enc is not None:
+            self._enc.window(rec)
+
     def finish(self, status: RunStatus) -> None:
-        if self._w is None:
+        if self._child is not None:
+            child, self._child = self._child, None
+            child.finish(status_message(status))
+            return
+        if self._enc is None:
             return
         try:
-            self._emit("/run/status", getattr(self, "_last_t", 0.0), {
-                "status": status.status, "windows": status.windows, "message": status.message,
-                "unit": status.unit, "signal": status.signal, "window": status.window,
-                "wall_s": status.wall_s})
-            self._w.finish()
+            self._enc.finish(status_message(status))
         finally:
             assert self._f is not None
             self._f.close()
-            self._w = None
+            self._enc = None

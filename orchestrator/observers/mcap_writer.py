@@ -1,0 +1,157 @@
+"""The MCAP writer process: `python -m orchestrator.observers.mcap_writer PATH BLOCKS_EVERY`
+reads length-prefixed pickled frames on stdin ("scene", msg), ("window", WindowRecord),
+("finish", status) and writes PATH with McapEncoder. It ignores Ctrl-C (the orchestrator
+decides when the run ends) and, at end of input without a "finish" frame, finishes the file
+with a status saying the orchestrator stopped, so the log is readable whatever happened."""
+
+from __future__ import annotations
+
+import os
+import pickle
+import signal
+import struct
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from orchestrator.record import WindowRecord
+
+HEADER = struct.Struct("<Q")
+_WALL = ("fluid", "dda", "save_restore", "orchestrator")
+_CONTACT = (("points", "<f8"), ("blocks", "<i8"), ("normal_force", "<f8"),
+            ("shear_force", "<f8"), ("state", "<i8"))
+
+
+def pack_record(rec: WindowRecord) -> tuple:
+    """A WindowRecord as plain numbers and raw bytes (pickles in a few microseconds)."""
+    c = rec.contacts
+    cb = None
+    if c is not None:
+        cb = (int(np.shape(c["points"])[0]),
+              *(np.ascontiguousarray(c[k], dtype=dt).tobytes() for k, dt in _CONTACT))
+    return (rec.index, rec.t, rec.dt, rec.iterations, rec.residual_pose, rec.residual_pressure,
+            rec.converged, rec.pressure_from,
+            rec.pressure.astype("<f8").tobytes(), rec.eta.astype("<f8").tobytes(),
+            rec.velocity.astype("<f8").tobytes(), rec.pose.astype("<f8").tobytes(), cb,
+            tuple(rec.wall.get(k, 0.0) for k in _WALL))
+
+
+def unpack_record(p: tuple, n_gauges: int, n_blocks: int) -> WindowRecord:
+    k, t, dt, its, rx, rp, conv, pfrom, pb, eb, vb, qb, cb, wall = p
+    contacts = None
+    if cb is not None:
+        m = cb[0]
+        shapes = ((m, 2), (m, 2), (m,), (m,), (m,))
+        contacts = {name: np.frombuffer(b, dtype=dt).reshape(sh)
+                    for (name, dt), b, sh in zip(_CONTACT, cb[1:], shapes, strict=True)}
+    return WindowRecord(
+        index=k, t=t, dt=dt, pressure=np.frombuffer(pb, "<f8"),
+        eta=np.frombuffer(eb, "<f8"), velocity=np.frombuffer(vb, "<f8").reshape(n_gauges, 2),
+        pose=np.frombuffer(qb, "<f8").reshape(n_blocks, 3), pose_in=np.zeros((n_blocks, 3)),
+        pressure_from=pfrom, iterations=its, residual_pose=rx, residual_pressure=rp,
+        converged=conv, contacts=contacts, wall=dict(zip(_WALL, wall, strict=True)))
+
+
+class WriterProcess:
+    """Parent side: spawn the writer, send frames, wait for it on finish."""
+
+    def __init__(self, path: Path, blocks_every: int) -> None:
+        self._err = tempfile.TemporaryFile()
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "orchestrator.observers.mcap_writer", str(path),
+             str(blocks_every)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._err,
+            start_new_session=True, bufsize=0,
+        )
+        assert self.proc.stdin is not None
+        self._fd = self.proc.stdin.fileno()
+        self._ready = False
+
+    def wait_ready(self) -> None:
+        """Block until the child has imported its modules and opened the file."""
+        if self._ready:
+            return
+        assert self.proc.stdout is not None
+        line = self.proc.stdout.readline()
+        if line.strip() != b"ready":
+            self.proc.wait(30)
+            raise RuntimeError(f"the MCAP writer process did not start: {self._stderr()}")
+        self._ready = True
+
+    def send(self, frame: tuple) -> None:
+        data = pickle.dumps(frame, protocol=5)
+        buf = memoryview(HEADER.pack(len(data)) + data)
+        try:
+            while buf:
+                buf = buf[os.write(self._fd, buf):]
+        except BrokenPipeError:
+            raise RuntimeError(f"the MCAP writer process died: {self._stderr()}") from None
+
+    def _stderr(self) -> str:
+        self._err.seek(0)
+        return self._err.read().decode(errors="replace").strip()[-2000:]
+
+    def finish(self, status: dict, timeout: float = 300.0) -> None:
+        try:
+            self.send(("finish", status))
+        finally:
+            assert self.proc.stdin is not None
+            try:
+                self.proc.stdin.close()
+            except BrokenPipeError:
+                pass
+            code = self.proc.wait(timeout)
+        if code != 0:
+            raise RuntimeError(f"the MCAP writer process failed ({code}): {self._stderr()}")
+
+
+def _read_exact(f, n: int) -> bytes | None:
+    chunks, left = [], n
+    while left:
+        b = f.read(left)
+        if not b:
+            return None
+        chunks.append(b)
+        left -= len(b)
+    return b"".join(chunks)
+
+
+def main(argv: list[str]) -> int:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    from orchestrator.observers.mcap_log import McapEncoder
+
+    path, every = Path(argv[0]), int(argv[1])
+    src = sys.stdin.buffer
+    windows = 0
+    with open(path, "wb") as f:
+        enc = McapEncoder(f, every)
+        sys.stdout.write("ready\n")
+        sys.stdout.flush()
+        while True:
+            head = _read_exact(src, HEADER.size)
+            if head is None:
+                enc.finish({"status": "failed", "windows": windows,
+                            "message": "the orchestrator stopped without finishing the run",
+                            "unit": "orchestrator", "signal": "", "window": windows,
+                            "wall_s": 0.0})
+                return 0
+            body = _read_exact(src, HEADER.unpack(head)[0])
+            if body is None:
+                continue
+            kind, obj = pickle.loads(body)
+            if kind == "scene":
+                enc.scene(obj)
+                n_gauges, n_blocks = len(obj["gauges"]["names"]), len(obj["blocks"])
+            elif kind == "window":
+                enc.window(unpack_record(obj, n_gauges, n_blocks))
+                windows += 1
+            elif kind == "finish":
+                enc.finish(obj)
+                return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
