@@ -1,0 +1,73 @@
+"""The MCAP logger: the background writer process and the in-process encoder write the same
+messages; a writer whose orchestrator vanishes still finishes a readable file."""
+
+from __future__ import annotations
+
+import json
+
+from mcap.reader import make_reader
+
+from orchestrator.observers.base import RunInfo
+from orchestrator.observers.mcap_log import McapLogger, scene_message
+from orchestrator.observers.mcap_writer import WriterProcess, pack_record
+from orchestrator.readback import read_run
+from orchestrator.runner import run_coupled
+from orchestrator.testing import ToyFluid, ToySolid, check_run_log
+from services.scene import load_scene
+
+
+def _messages(path):
+    with open(path, "rb") as f:
+        return [(c.topic, m.log_time, json.loads(m.data))
+                for _s, c, m in make_reader(f).iter_messages(log_time_order=True)
+                if c.topic != "/run/status"]
+
+
+class Keep:
+    def start(self, info: RunInfo) -> None:
+        self.info, self.recs = info, []
+
+    def window(self, rec) -> None:
+        self.recs.append(rec)
+
+    def finish(self, status) -> None:
+        pass
+
+
+def test_background_and_inprocess_logs_are_identical(tmp_path) -> None:
+    scene = load_scene("scenarios/paper-caisson.toml", ["coupling.duration_s=0.1"])
+    keep = Keep()
+    run_coupled(scene, ToyFluid(), ToySolid(), [keep])
+    paths = []
+    for bg in (True, False):
+        path = tmp_path / f"bg{bg}.mcap"
+        log = McapLogger(path, background=bg)
+        log.start(keep.info)
+        for rec in keep.recs:
+            log.window(rec)
+        from orchestrator.observers.base import RunStatus
+
+        log.finish(RunStatus("completed", len(keep.recs)))
+        check_run_log(path)
+        paths.append(path)
+    a, b = (_messages(p) for p in paths)
+    assert len(a) == 2 + 6 * 10
+    assert a == b
+
+
+def test_writer_finishes_the_file_when_the_orchestrator_vanishes(tmp_path) -> None:
+    scene = load_scene("scenarios/paper-caisson.toml", ["coupling.duration_s=0.05"])
+    keep = Keep()
+    run_coupled(scene, ToyFluid(), ToySolid(), [keep])
+    path = tmp_path / "crash.mcap"
+    w = WriterProcess(path, 1)
+    w.wait_ready()
+    w.send(("scene", scene_message(keep.info)))
+    for rec in keep.recs[:3]:
+        w.send(("window", pack_record(rec)))
+    w.proc.stdin.close()  # as if the orchestrator died: no "finish" frame
+    assert w.proc.wait(30) == 0
+    counts = check_run_log(path)
+    assert counts["/dda/pose"] == 3
+    st = read_run(path).status
+    assert st["status"] == "failed" and "without finishing" in st["message"]
