@@ -76,9 +76,11 @@ class SGNModel:
         self.hdisp = 1e-3 * d
         # Bed: the solid ground, with the porous layer's bottom under the layer.
         b = scene.bed_level(self.xc)
-        self.porous = scene.porous
-        self.ptop = np.full(n, -np.inf)
-        self.pbot = np.full(n, -np.inf)
+        self.porous = False
+        self.inflow: tuple[float, float] | None = None  # fixed inlet state (h, u), tests
+        self.ptop = np.zeros(n)
+        self.pbot = np.zeros(n)
+        self.pmask = np.zeros(n, dtype=bool)
         self.ca_n = 0.0
         self.alpha = self.beta = 0.0
         if scene.porous is not None:
@@ -88,12 +90,8 @@ class SGNModel:
             top = np.interp(self.xc, p.top[:, 0], p.top[:, 1])
             bot = np.interp(self.xc, p.bottom[:, 0], p.bottom[:, 1])
             inside &= top > bot + 1e-9
-            self.ptop[inside] = top[inside]
-            self.pbot[inside] = bot[inside]
             b = np.where(inside, np.minimum(b, bot), b)
-            self.ca_n = p.added_mass / p.porosity
-            self.alpha = p.A / self.rho
-            self.beta = p.B / self.rho
+            self.set_porous(inside, top, bot, p.A, p.B, p.porosity, p.added_mass)
         self.b = b
         self.wall = scene.wall is not None
         # Boundary kinds: 0 wall, 1 characteristic.
@@ -132,9 +130,22 @@ class SGNModel:
         self.wall_a = 0.0  # wall acceleration over the last window
         self.steps = 0
 
+    def set_porous(self, mask: np.ndarray, top: np.ndarray, bottom: np.ndarray, a: float,
+                   b: float, porosity: float, added_mass: float) -> None:
+        """Porous region per cell (Eq. 3-5): mask, layer top/bottom y, A, B, n, C_A."""
+        self.porous = True
+        self.pmask = np.asarray(mask, dtype=bool)
+        self.ptop = np.where(self.pmask, top, 0.0)
+        self.pbot = np.where(self.pmask, bottom, 0.0)
+        self.ca_n = added_mass / porosity
+        self.alpha = a / self.rho
+        self.beta = b / self.rho
+
     # ---- boundary data -------------------------------------------------------------------
     def _left(self, t: float) -> tuple[float, float]:
         d0 = self.still - self.b[0]
+        if self.inflow is not None:
+            return self.inflow
         if not self.generate:
             return d0, 0.0
         eta = float(self.inlet_wave.eta(self.x0, t))
@@ -183,13 +194,13 @@ class SGNModel:
 
     def _porf(self) -> np.ndarray:
         """Fraction of the water column inside the porous layer, per cell."""
-        if self.porous is None:
-            return np.zeros(self.n)
-        zeta = self.h + self.b
-        wet = np.minimum(zeta, self.ptop) - self.pbot
-        with np.errstate(invalid="ignore", divide="ignore"):
-            f = np.where(self.h > self.heps, wet / np.maximum(self.h, self.heps), 0.0)
-        return np.clip(np.nan_to_num(f, nan=0.0, neginf=0.0), 0.0, 1.0)
+        f = np.zeros(self.n)
+        if not self.porous:
+            return f
+        m = self.pmask & (self.h > self.heps)
+        zeta = self.h[m] + self.b[m]
+        f[m] = (np.minimum(zeta, self.ptop[m]) - self.pbot[m]) / self.h[m]
+        return np.clip(f, 0.0, 1.0)
 
     def _update_breaking(self, dt: float) -> None:
         """Breaking onset/termination from |zeta_t| = |q_x| against gamma sqrt(g h)."""
