@@ -104,11 +104,17 @@ def draw_all(run: RunData, out: Path) -> list[Path]:
         save(fig, "armour_motion.png")
 
     if run.n_windows:
-        fig, ax = plt.subplots(figsize=(10, 4))
+        movable = [i for i, b in enumerate(sc["blocks"]) if not b["fixed"]]
+        allv = np.vstack([np.asarray(sc["blocks"][i]["vertices"]) for i in movable] or
+                         [np.asarray(sc["bed"], float)])
+        lo, hi = allv.min(axis=0), allv.max(axis=0)
+        pad = 0.15 * float((hi - lo).max())
+        lo, hi = lo - pad, hi + pad
+        aspect = (hi[1] - lo[1]) / max(hi[0] - lo[0], 1e-9)
+        fig, ax = plt.subplots(figsize=(9, float(np.clip(9 * aspect, 3, 9)) + 0.8))
         bed = np.asarray(sc["bed"], float)
         ax.plot(bed[:, 0], bed[:, 1], color="0.4", lw=0.8)
         ax.axhline(sc["still_level"], color="tab:blue", lw=0.6)
-        movable = [i for i, b in enumerate(sc["blocks"]) if not b["fixed"]]
         for i in movable:
             b = sc["blocks"][i]
             v0 = np.asarray(b["vertices"], float)
@@ -119,12 +125,8 @@ def draw_all(run: RunData, out: Path) -> list[Path]:
             if b["kind"] == "armour":
                 ax.text(*v1.mean(axis=0), b["name"].replace("unit", ""), ha="center",
                         va="center", fontsize=7)
-        if movable:
-            allv = np.vstack([np.asarray(sc["blocks"][i]["vertices"]) for i in movable])
-            lo, hi = allv.min(axis=0), allv.max(axis=0)
-            pad = 0.15 * (hi - lo).max()
-            ax.set_xlim(lo[0] - pad, hi[0] + pad)
-            ax.set_ylim(lo[1] - pad, hi[1] + pad)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
         ax.set_aspect("equal")
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")

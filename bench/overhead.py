@@ -1,0 +1,164 @@
+"""Orchestration overhead per coupling window: everything that is not a unit's own step
+(guards, the coupling algorithm, building records, logging to MCAP), in microseconds and as a
+share of the run's wall time, for the paper scenario with the SGN fluid and the DDA solid.
+
+Two measures, both printed:
+- accounted: run wall time minus the time spent inside the units' step() calls, per window
+  (the runner times every step; setup and the writer's start are excluded: they are paid
+  once, not per window);
+- differential: the same run's wall time minus that of a bare loop that only calls
+  fluid.step and dda.step (no guards, no records, no logging), per window. It also catches
+  slow-downs inside the units caused by the orchestrator (cache, CPU shared with the MCAP
+  writer process), but carries the run-to-run noise of the units' own cost.
+
+Usage: .venv/bin/python bench/overhead.py [--duration S] [--toy] [--inprocess-log]
+Writes bench/results/overhead.json. Never fails on time."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from orchestrator.observers.base import RunInfo, RunStatus  # noqa: E402
+from orchestrator.observers.mcap_log import McapLogger  # noqa: E402
+from orchestrator.runner import run_coupled  # noqa: E402
+from services.protocol.unit import POSE, PRESSURE  # noqa: E402
+from services.scene import load_scene  # noqa: E402
+
+
+class Windows:
+    """Observer that keeps the per-window accounting of the runner."""
+
+    def start(self, info: RunInfo) -> None:
+        self.orch: list[float] = []
+        self.t0 = time.perf_counter()
+
+    def window(self, rec) -> None:
+        if not self.orch:
+            self.t0 = time.perf_counter()  # the loop's clock starts after window 0
+        self.orch.append(rec.wall["orchestrator"])
+        self.t1 = time.perf_counter()
+
+    def finish(self, status: RunStatus) -> None:
+        pass
+
+
+def units(toy: bool):
+    if toy:
+        from orchestrator.testing import ToyFluid, ToySolid
+
+        return ToyFluid(), ToySolid()
+    from services.dda.unit import DdaUnit
+    from services.fluid.unit import FluidUnit
+
+    return FluidUnit("sgn"), DdaUnit()
+
+
+def bare_loop(scene, toy: bool) -> tuple[float, float, int]:
+    """Wall time of windows 1.. of a loop that only steps the units; (wall, steps, n)."""
+    fluid, dda = units(toy)
+    fluid.setup(scene)
+    dda.setup(scene)
+    cs = scene.scenario.coupling
+    n = round(cs.duration_s / cs.window_s)
+    pose = np.zeros((scene.n_blocks, 3))
+    t0 = 0.0
+    steps = 0.0
+    for k in range(n):
+        if k == 1:
+            t0 = time.perf_counter()
+            steps = 0.0
+        t = k * cs.window_s
+        a = time.perf_counter()
+        p = fluid.step(t, cs.window_s, {POSE: pose})[PRESSURE]
+        b = time.perf_counter()
+        pose = dda.step(t, cs.window_s, {PRESSURE: p})[POSE]
+        steps += time.perf_counter() - b + (b - a)
+    wall = time.perf_counter() - t0
+    fluid.close()
+    dda.close()
+    return wall, steps, n - 1
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=2.0, help="simulated seconds (default 2)")
+    ap.add_argument("--toy", action="store_true", help="toy units (orchestrator.testing)")
+    ap.add_argument("--inprocess-log", action="store_true",
+                    help="encode and write the MCAP in the orchestrator's process")
+    ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "overhead.json"))
+    args = ap.parse_args()
+    overrides = [f"coupling.duration_s={args.duration}", 'coupling.scheme="serial"',
+                 'fluid.model="sgn"']
+    scene = load_scene(ROOT / "scenarios" / "paper-caisson.toml", overrides)
+    cs = scene.scenario.coupling
+
+    with tempfile.TemporaryDirectory() as tmp:
+        fluid, dda = units(args.toy)
+        win = Windows()
+        log = McapLogger(Path(tmp) / "run.mcap", background=not args.inprocess_log)
+        t_all = time.perf_counter()
+        out = run_coupled(scene, fluid, dda, [log, win])
+        t_all = time.perf_counter() - t_all
+        size = (Path(tmp) / "run.mcap").stat().st_size
+    if out.failure is not None:
+        print(f"run failed: {out.failure}", file=sys.stderr)
+        return 1
+    n_loop = len(win.orch) - 1  # windows 1..n-1, timed by the loop's clock
+    loop_wall = win.t1 - win.t0
+    orch = np.array(win.orch[1:])
+    bare_wall, bare_steps, bare_n = bare_loop(scene, args.toy)
+
+    accounted_us = float(orch.mean() * 1e6)
+    per_window_wall_us = loop_wall / n_loop * 1e6
+    diff_us = (loop_wall - bare_wall * n_loop / bare_n) / n_loop * 1e6
+    res = {
+        "scenario": "paper-caisson", "fluid": "toy" if args.toy else "sgn",
+        "dda": "toy" if args.toy else "dda", "scheme": cs.scheme, "mode": cs.mode,
+        "window_s": cs.window_s, "duration_s": cs.duration_s, "windows": len(win.orch),
+        "mcap_writer": "in-process" if args.inprocess_log else "child process",
+        "mcap_bytes": size,
+        "wall_per_window_us": per_window_wall_us,
+        "unit_steps_per_window_us": {k: v / len(win.orch) * 1e6 for k, v in out.step_s.items()},
+        "overhead_accounted_us_per_window": {
+            "mean": accounted_us, "median": float(np.median(orch) * 1e6),
+            "p95": float(np.percentile(orch, 95) * 1e6)},
+        "overhead_accounted_share": accounted_us / per_window_wall_us,
+        "bare_loop_wall_per_window_us": bare_wall / bare_n * 1e6,
+        "bare_loop_steps_per_window_us": bare_steps / bare_n * 1e6,
+        "overhead_differential_us_per_window": diff_us,
+        "overhead_differential_share": diff_us / per_window_wall_us,
+        "run_wall_s": t_all,
+        "setup_and_start_s": t_all - loop_wall,
+        "aim": {"share": 0.10, "us_per_window": 100.0},
+        "machine": {"python": platform.python_version(), "cpu": platform.processor() or
+                    platform.machine(), "cores": __import__("os").cpu_count()},
+    }
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(res, indent=2) + "\n")
+    print(f"{res['windows']} windows of {cs.window_s} s, {res['fluid']} + {res['dda']}, "
+          f"MCAP writer {res['mcap_writer']} ({size / 1e6:.2f} MB)")
+    print(f"wall per window       {per_window_wall_us:10.1f} us "
+          f"(fluid {res['unit_steps_per_window_us']['fluid']:.1f}, "
+          f"dda {res['unit_steps_per_window_us']['dda']:.1f})")
+    print(f"overhead (accounted)  {accounted_us:10.1f} us/window mean, "
+          f"median {res['overhead_accounted_us_per_window']['median']:.1f}, "
+          f"{100 * res['overhead_accounted_share']:.2f}% of wall time")
+    print(f"overhead (vs bare)    {diff_us:10.1f} us/window, "
+          f"{100 * res['overhead_differential_share']:.2f}% of wall time")
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
