@@ -42,6 +42,9 @@ from services.dda.contact import (
 from services.dda.geometry import all_moments, convex_vertices
 
 OPEN, SLIDE, LOCK = 0, 1, 2
+# Successive cuts of one sub-step for an open-close iteration that does not settle; past
+# them the last iterate is taken (and counted in stats["nonconverged"]).
+MAX_OPEN_CLOSE_CUTS = 4
 
 
 @dataclass
@@ -100,6 +103,7 @@ class DdaModel:
         self.sin_tol = math.sin(math.radians(params.angle_tol_deg))
         self.body_accel = np.array([0.0, -gravity])
         self.vertex_loads = np.zeros_like(self.verts)
+        self.load_fn = None  # callable(verts) -> (n_vertices, 2) extra vertex forces
         # State.
         self.t = 0.0
         self.h = params.dt_max
@@ -148,9 +152,9 @@ class DdaModel:
             state[hit] = self.hstate[hp]
             sgn[hit] = self.hsgn[hp]
             bond[hit] = self.hbond[hp]
-            lock = hit.copy()
-            lock[hit] = self.hstate[hp] == LOCK
-            tref[lock] = self.htref[pos[lock]]
+            closed = hit.copy()
+            closed[hit] = self.hstate[hp] > OPEN
+            tref[closed] = self.htref[pos[closed]]
         ds0 = (fo[:, C_T] - tref) * fo[:, C_L]
         return state, ds0, sgn, bond
 
@@ -164,6 +168,8 @@ class DdaModel:
         f[:, 0:2] = (self.rho * area)[:, None] * self.body_accel[None, :]
         f[:, 3:6] -= area[:, None] * self.stress
         vl = self.vertex_loads
+        if self.load_fn is not None:
+            vl = vl + self.load_fn(self.verts)
         if np.any(vl):
             x = self.verts[:, 0] - cen[self.vblock, 0]
             y = self.verts[:, 1] - cen[self.vblock, 1]
@@ -213,7 +219,7 @@ class DdaModel:
             # open -> locked
             new[(~closed) & (d < -eps)] = LOCK
             # closed -> open beyond the tension cut-off (a broken bond never heals)
-            opening = closed & (d > tcap / kn + eps)
+            opening = closed & (d > tcap / kn)
             new[opening] = OPEN
             bond &= ~opening
             # locked -> sliding beyond Mohr-Coulomb
@@ -224,9 +230,11 @@ class DdaModel:
             new[slip] = SLIDE
             nsgn[slip] = np.sign(ds0 + dsi)[slip].astype(np.int8)
             bond &= ~slip
-            # sliding -> locked when the slip reverses
+            # sliding -> locked when the slip would reverse: the shear stretch of a
+            # spring-slider (elastic part ds0 + dsi) falls below the capacity. This is the
+            # exact complement of the lock -> slide test, so one contact cannot cycle.
             sl = closed & ~opening & (state == SLIDE)
-            stick = sl & (dsi * sgn < 0.0)
+            stick = sl & (sgn * ks * (ds0 + dsi) < cap)
             new[stick] = LOCK
             changed = np.count_nonzero((new != state) | (nsgn != sgn))
             self.stats["state_changes"] += int(changed)
@@ -253,6 +261,7 @@ class DdaModel:
         fo, io, key = self._detect()
         state0, ds0, sgn0, bond0 = self._history(key, fo)
         edge_xy = self.verts[io[:, C_EDG]]
+        oc_cuts = 0
         while True:
             cen, kd, rhs0 = self._block_terms(h)
             gn, gs = assembly.contact_vectors(
@@ -264,6 +273,9 @@ class DdaModel:
             allowed = p.max_disp_ratio * self.size
             if ok and umax <= allowed:
                 break
+            if not ok and umax <= allowed and oc_cuts >= MAX_OPEN_CLOSE_CUTS:
+                self.stats["nonconverged"] += 1
+                break
             if h <= p.dt_min * (1 + 1e-9):
                 if not ok:
                     self.stats["nonconverged"] += 1
@@ -273,6 +285,7 @@ class DdaModel:
                     f"{allowed:.3g} m at the smallest time step")
             self.stats["cuts"] += 1
             if not ok:
+                oc_cuts += 1
                 h_new = h / 3.0
             else:
                 h_new = h * max(0.1, min(0.5, 0.9 * allowed / umax))
@@ -304,13 +317,20 @@ class DdaModel:
         keep = state > OPEN
         self.hkey = key[keep]
         self.hstate = state[keep]
-        self.htref = (fo[:, C_T] - ds0 / fo[:, C_L])[keep]
+        # Shear reference (edge parameter) such that (t - tref) L is the elastic shear
+        # stretch at the start of the next step: the locked spring's stretch, or for a
+        # sliding contact the stretch that carries the friction force mu N.
+        kn = p.penalty
+        ks = kn * p.shear_ratio
+        normal = np.where(state > OPEN, -kn * d, 0.0)
+        slide_force = sgn * p.friction * np.maximum(normal, 0.0)
+        stretch = np.where(state == SLIDE, slide_force / ks, ds0 + dsi)
+        t_new = fo[:, C_T] + dsi / fo[:, C_L]
+        self.htref = (t_new - stretch / fo[:, C_L])[keep]
         self.hsgn = sgn[keep]
         self.hbond = bond[keep]
-        kn = p.penalty
-        normal = np.where(state > OPEN, -kn * d, 0.0)
-        shear = np.where(state == LOCK, p.penalty * p.shear_ratio * (ds0 + dsi),
-                         np.where(state == SLIDE, sgn * p.friction * np.maximum(normal, 0.0), 0.0))
+        shear = np.where(state == LOCK, ks * (ds0 + dsi),
+                         np.where(state == SLIDE, slide_force, 0.0))
         self.last = {
             "points": fo[:, [C_PX, C_PY]].copy(),
             "blocks": io[:, [C_BV, C_BE]].copy(),

@@ -1,0 +1,119 @@
+"""DdaUnit: the DDA solid behind the Unit contract (DESIGN.md; paper section 2.2).
+
+Input `pressure` (n_probes,) Pa at the scene's probe points, turned into vertex forces by
+Eq. 22-23 on the current geometry at every sub-step; output `pose` (n_blocks, 3): centroid
+displacement dx, dy from the start and accumulated rotation, for all scene blocks (fixed
+blocks stay zero). No transport code here: the unit runs in-process, in an FMU or behind
+a socket alike.
+"""
+
+from __future__ import annotations
+
+import pickle
+from collections.abc import Mapping
+
+import numpy as np
+
+from services.dda.loads import ProbeLoad
+from services.dda.solver import DdaModel, Params, StepFailed
+from services.protocol.unit import POSE, PRESSURE, Port, Ports, UnitError
+from services.scene.model import Scene
+
+
+def params_from_scene(scene: Scene) -> Params:
+    """Solver parameters from scene.scenario.dda and the joint (Mohr-Coulomb, tension)."""
+    s = scene.scenario.dda
+    j = scene.joint
+    return Params(
+        penalty=s.penalty_N_per_m, shear_ratio=s.shear_penalty_ratio,
+        friction=float(np.tan(j.friction_angle)), cohesion=j.cohesion, tensile=j.tensile_strength,
+        dt_max=s.time_step_s, dt_min=s.min_time_step_s, max_disp_ratio=s.max_displacement_ratio,
+        max_iterations=s.open_close_max_iterations, range_ratio=s.contact_range_ratio,
+        tol_ratio=s.open_close_tolerance_ratio, angle_tol_deg=s.angle_tolerance_deg,
+        growth=s.step_growth, velocity_ratio=s.velocity_ratio, plane=s.plane,
+    )
+
+
+def model_from_scene(scene: Scene) -> DdaModel:
+    """A DdaModel of all scene blocks (fixed ones carry no unknowns)."""
+    b = scene.blocks
+    return DdaModel(
+        [blk.vertices for blk in b], [blk.fixed for blk in b],
+        np.array([blk.material.density for blk in b]),
+        np.array([blk.material.young_modulus for blk in b]),
+        np.array([blk.material.poisson_ratio for blk in b]),
+        params_from_scene(scene), gravity=scene.water.gravity,
+    )
+
+
+class DdaUnit:
+    """Discontinuous Deformation Analysis of the scene's blocks (Unit contract)."""
+
+    def __init__(self) -> None:
+        self.scene: Scene | None = None
+        self.model: DdaModel | None = None
+        self.load: ProbeLoad | None = None
+        self.pressure = np.zeros(0)
+
+    def setup(self, scene: Scene) -> Ports:
+        self.scene = scene
+        self.model = model_from_scene(scene)
+        self.load = ProbeLoad(scene.probes, self.model.voff)
+        self.pressure = np.zeros(scene.probes.count)
+        return Ports(
+            inputs=(Port(PRESSURE, (scene.probes.count,), "Pa",
+                         "gauge pressure at the probe points (Eq. 22-23)"),),
+            outputs=(Port(POSE, (scene.n_blocks, 3), "m, m, rad",
+                          "centroid displacement and rotation of every block"),),
+            info={"model": "dda", "method": "Shi (1992) DDA, open-close, penalty contacts"},
+        )
+
+    def _need(self) -> DdaModel:
+        if self.model is None:
+            raise UnitError("dda", "setup() must be called first")
+        return self.model
+
+    def step(self, t: float, dt: float, inputs: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        m = self._need()
+        assert self.load is not None
+        if PRESSURE in inputs:
+            p = np.asarray(inputs[PRESSURE], float).reshape(-1)
+            if p.size != self.load.t.size:
+                raise UnitError("dda", f"pressure has {p.size} values; expected {self.load.t.size}")
+            self.pressure = p.copy()
+        load, pressure = self.load, self.pressure
+        if pressure.size and np.any(pressure):
+            m.load_fn = lambda verts: load.vertex_forces(verts, pressure)
+        else:
+            m.load_fn = None
+        m.t = float(t)
+        try:
+            m.advance(float(dt))
+        except StepFailed as exc:
+            raise UnitError("dda", str(exc)) from None
+        return {POSE: m.pose()}
+
+    def contact_state(self) -> dict[str, np.ndarray]:
+        return self._need().contact_state()
+
+    def vertices(self) -> list[np.ndarray]:
+        return self._need().vertices()
+
+    def probe_points(self) -> np.ndarray:
+        """Current positions of the probe points (they move with their blocks)."""
+        m = self._need()
+        assert self.load is not None
+        v0, v1 = m.verts[self.load.i0], m.verts[self.load.i1]
+        return v0 + self.load.t[:, None] * (v1 - v0)
+
+    def save(self) -> bytes:
+        return pickle.dumps({"model": self._need().save(), "pressure": self.pressure})
+
+    def restore(self, state: bytes) -> None:
+        d = pickle.loads(state)
+        self._need().restore(d["model"])
+        self.pressure = d["pressure"].copy()
+
+    def close(self) -> None:
+        self.model = None
+        self.load = None
