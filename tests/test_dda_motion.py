@@ -1,0 +1,125 @@
+"""DDA validation against analytic rigid-body results (issue 3, tests 1-3)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from services.dda.solver import OPEN, SLIDE
+from services.dda.testing import box, model, rotated
+
+G = 9.81
+
+
+def _incline(theta_deg: float, phi_deg: float, dt: float = 1e-3):
+    th = math.radians(theta_deg)
+    base = rotated(box(-6.0, -1.0, 6.0, 0.0), th)
+    blk = rotated(box(-0.5, 0.0, 0.5, 1.0), th)
+    return model([base, blk], [True, False], friction=math.tan(math.radians(phi_deg)),
+                 dt_max=dt), th
+
+
+def test_incline_sliding_distance():
+    """Block on an incline, phi < theta: s(t) = 1/2 g (sin th - tan phi cos th) t^2
+    (Coulomb friction, rigid block; ntdda meets it within 0.3% at dt = 1e-3). Within 1% at 1 s."""
+    m, th = _incline(30.0, 20.0)
+    m.advance(1.0)
+    s = float(np.linalg.norm(m.pose()[1, :2]))
+    exact = 0.5 * G * (math.sin(th) - math.tan(math.radians(20.0)) * math.cos(th))
+    assert abs(s / exact - 1.0) < 0.01, (s, exact)
+    # it slides down the slope, not off it
+    d = m.pose()[1, :2] / s
+    assert d @ np.array([-math.cos(th), -math.sin(th)]) > 0.999
+
+
+def test_incline_sticking():
+    """Block on an incline, phi > theta (tan 35 > tan 30): static friction holds it;
+    the block moves less than 1 mm in 2 s (only the elastic shear spring deflection)."""
+    m, _ = _incline(30.0, 35.0)
+    m.advance(2.0)
+    assert float(np.linalg.norm(m.pose()[1, :2])) < 1e-3
+
+
+def test_free_flight_is_ballistic():
+    """No contact: the centroid follows x0 + v t, y0 + w t - g t^2/2 exactly and the block
+    spins at a constant rate (Newmark beta1 = 1/2, beta2 = 1 is exact for constant
+    acceleration; Eq. 17-18). Relative error below 1e-9 after 1 s."""
+    tri = np.array([[0.0, 0.0], [1.2, 0.1], [0.3, 0.9]])
+    m = model([tri], [False], dt_max=1e-3)
+    m.vel[0, :3] = [1.5, 4.0, 0.7]
+    c0 = m.cen.copy()
+    m.advance(1.0)
+    t = 1.0
+    exact = np.array([1.5 * t, 4.0 * t - 0.5 * G * t * t, 0.7 * t])
+    pose = m.pose()[0]
+    assert np.allclose(m.cen[0] - c0[0], exact[:2], rtol=1e-9, atol=0)
+    assert abs(pose[2] / exact[2] - 1.0) < 1e-9
+    assert np.allclose(pose[:2], exact[:2], rtol=1e-9, atol=0)
+
+
+def _shaken(width: float, height: float, mu: float, rate: float, t_end: float, onset):
+    """Block on a level table whose acceleration ramps as a = rate (t - 0.3) after 0.3 s of
+    settling. The table frame is used: the block feels the body force -m a (d'Alembert,
+    exact for a rigidly translating table). Returns the table acceleration at `onset`."""
+    base = box(-5.0, -1.0, 5.0, 0.0)
+    blk = box(-width / 2, 0.0, width / 2, height)
+    m = model([base, blk], [True, False], friction=mu, dt_max=1e-3)
+    dt = 1e-3
+    n = round(t_end / dt)
+    for k in range(n):
+        t = (k + 1) * dt
+        a = rate * max(t - 0.3, 0.0)
+        m.body_accel = np.array([-a, -G])
+        m.advance(dt)
+        if t > 0.3 and onset(m):
+            return a
+    return math.nan
+
+
+def test_shaking_table_sliding_onset():
+    """A wide block (b/h = 2 > mu) on a table shaken horizontally starts to slide when the
+    table acceleration passes g tan(phi) (Coulomb). Within 2%."""
+    mu = 0.3
+
+    def sliding(m):
+        st = m.contact_state()["state"]
+        return st.size > 0 and np.all(st == SLIDE)
+
+    a = _shaken(1.0, 0.5, mu, 2.0, 2.5, sliding)
+    assert abs(a / (G * mu) - 1.0) < 0.02, a
+
+
+def test_rocking_onset_housner():
+    """A slender block (half-width b, half-height h, b/h = 0.2 < mu) on a shaken table
+    starts to rock (one corner lifts) when the acceleration passes g b/h (Housner 1963).
+    Within 3%."""
+
+    def lifted(m):
+        st = m.contact_state()["state"]
+        return st.size > 0 and np.any(st == OPEN)
+
+    a = _shaken(0.2, 1.0, 0.8, 1.0, 2.6, lifted)
+    assert abs(a / (G * 0.2) - 1.0) < 0.03, a
+
+
+@pytest.mark.parametrize("angle", [0.0, 0.3])
+def test_block_at_rest_keeps_still(angle):
+    """A block resting on a fixed base (level or tilted base, phi above the tilt) does not
+    creep: after the elastic shear spring has taken the load (m g sin a / Ks, Eq. 21),
+    the block stays put (less than 1e-7 m between 0.5 s and 1.5 s)."""
+    base = rotated(box(-5.0, -1.0, 5.0, 0.0), angle)
+    blk = rotated(box(-0.5, 0.0, 0.5, 0.5), angle)
+    m = model([base, blk], [True, False], friction=math.tan(angle) + 0.5, dt_max=1e-3)
+
+    def along():
+        d = m.pose()[1]
+        return d[0] * math.cos(angle) + d[1] * math.sin(angle)
+
+    m.advance(0.5)
+    a0 = along()
+    m.advance(1.0)
+    elastic = 2400 * 0.5 * G * math.sin(angle) / (m.p.penalty * m.p.shear_ratio)
+    assert abs(a0) < 2.5 * elastic + 1e-9
+    assert abs(along() - a0) < 1e-7

@@ -1,0 +1,159 @@
+"""DDA unit: polygon integrals, Eq. 22-23 vertex forces, the Unit contract and save/restore
+(issue 3, tests 6 and 8)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from shapely.geometry import Polygon
+
+from services.dda.blocks import mass_matrices
+from services.dda.geometry import polygon_moments
+from services.dda.loads import (
+    ProbeLoad,
+    hydrostatic_pressure,
+    nodal_forces,
+    probe_vertex_forces,
+)
+from services.dda.testing import box, scene
+from services.dda.unit import DdaUnit
+from services.scene import load_scene
+from services.scene.shapes import unit_section
+
+
+def _cross(r, f):
+    return r[..., 0] * f[..., 1] - r[..., 1] * f[..., 0]
+
+
+@pytest.mark.parametrize("shape", ["cube", "accropod", "tetrapod"])
+def test_polygon_moments_exact(shape):
+    """Area, centroid and second moments by Green's theorem equal a independent exact
+    integration (triangle fan from the origin, each triangle by its vertex formula)."""
+    v = unit_section(shape, 2.0) + np.array([3.0, 1.0])
+    mom = polygon_moments(v)
+    poly = Polygon(v)
+    assert mom[0] == pytest.approx(poly.area, rel=1e-12)
+    assert mom[1:3] == pytest.approx(np.array(poly.centroid.coords[0]), rel=1e-12)
+    # triangle fan about the centroid: int x^2 over a triangle with one vertex at the origin
+    # is A/6 (x1^2 + x1 x2 + x2^2)
+    c = mom[1:3]
+    sxx = syy = sxy = 0.0
+    for i in range(len(v)):
+        p, q = v[i] - c, v[(i + 1) % len(v)] - c
+        a = 0.5 * (p[0] * q[1] - q[0] * p[1])
+        sxx += a / 6 * (p[0] ** 2 + p[0] * q[0] + q[0] ** 2)
+        syy += a / 6 * (p[1] ** 2 + p[1] * q[1] + q[1] ** 2)
+        sxy += a / 12 * (2 * p[0] * p[1] + p[0] * q[1] + q[0] * p[1] + 2 * q[0] * q[1])
+    assert mom[3:] == pytest.approx(np.array([sxx, syy, sxy]), rel=1e-10)
+    # a rectangle's mass matrix: rotational inertia rho A (w^2 + h^2) / 12
+    r = polygon_moments(box(0.0, 0.0, 2.0, 1.0))
+    m = mass_matrices(r[None, :], np.array([2400.0]))[0]
+    assert m[2, 2] == pytest.approx(2400 * 2.0 * (4.0 + 1.0) / 12, rel=1e-12)
+    assert np.allclose(m, m.T)
+
+
+def _paper():
+    return load_scene("scenarios/paper-caisson.toml")
+
+
+def test_eq23_vertex_forces_carry_force_and_moment():
+    """Eq. 22-23: the vertex forces carry exactly the total force and the moment about any
+    point of the nodal forces f_i = p_i d/2 (to 1e-12 relative)."""
+    sc = _paper()
+    rng = np.random.default_rng(3)
+    p = rng.uniform(-2e4, 2e5, sc.probes.count)
+    verts = [b.vertices for b in sc.blocks]
+    pts, f = nodal_forces(verts, sc.probes, p)
+    vf = probe_vertex_forces(verts, sc.probes, p)
+    # the solver's flat form gives the same vertex forces
+    voff = np.concatenate([[0], np.cumsum([len(v) for v in verts])])
+    flat = ProbeLoad(sc.probes, voff).vertex_forces(np.vstack(verts), p)
+    assert np.array_equal(flat, np.vstack(vf))
+    for bi in np.unique(sc.probes.block):
+        sel = sc.probes.block == bi
+        total = f[sel].sum(axis=0)
+        got = vf[bi].sum(axis=0)
+        scale = np.abs(f[sel]).sum()
+        assert np.abs(got - total).max() <= 1e-12 * scale
+        for o in (np.zeros(2), np.array([123.4, -56.7]), sc.blocks[bi].centroid):
+            m_nodal = _cross(pts[sel] - o, f[sel]).sum()
+            m_vert = _cross(verts[bi] - o, vf[bi]).sum()
+            lever = np.abs(pts[sel] - o).max()
+            assert abs(m_vert - m_nodal) <= 1e-12 * scale * lever
+
+
+def test_eq22_linear_pressure_integrates_exactly():
+    """For a pressure varying linearly along each edge, sum f_i (trapezoidal, Eq. 22) is the
+    exact integral of p over the edge: the hydrostatic force on a submerged block equals
+    rho g V (Archimedes) with a zero net horizontal force."""
+    v = box(1.0, 1.0, 3.0, 2.5)
+    sc = scene([box(0, -1, 10, 0), v], [True, False], probe_spacing=0.3, still_level=6.0)
+    p = hydrostatic_pressure(sc.probes.points, 6.0, 1025.0, 9.81)
+    vf = probe_vertex_forces([b.vertices for b in sc.blocks], sc.probes, p)
+    total = vf[1].sum(axis=0)
+    buoy = 1025.0 * 9.81 * 2.0 * 1.5
+    assert abs(total[0]) <= 1e-12 * buoy
+    assert total[1] == pytest.approx(buoy, rel=1e-12)
+
+
+def test_unit_ports_and_pose():
+    """setup/step follow the Unit contract: ports, pose rows for all blocks, fixed rows zero."""
+    sc = _paper()
+    u = DdaUnit()
+    ports = u.setup(sc)
+    assert ports.inputs[0].name == "pressure" and ports.inputs[0].shape == (sc.probes.count,)
+    assert ports.outputs[0].name == "pose" and ports.outputs[0].shape == (sc.n_blocks, 3)
+    out = u.step(0.0, 0.05, {"pressure": np.zeros(sc.probes.count)})
+    pose = out["pose"]
+    assert pose.shape == (sc.n_blocks, 3)
+    fixed = np.array([b.fixed for b in sc.blocks])
+    assert np.all(pose[fixed] == 0.0)
+    assert np.all(pose[~fixed, 1] < 0.0)  # everything movable settles onto its support
+    cs = u.contact_state()
+    assert set(cs) == {"points", "blocks", "normal_force", "shear_force", "state"}
+    assert cs["points"].shape == (cs["state"].size, 2)
+    assert len(u.vertices()) == sc.n_blocks
+    u.close()
+
+
+def test_save_restore_bit_for_bit():
+    """save/restore capture the whole state: 100 steps, save, 100 steps, restore, 100 steps
+    gives identical poses (and contact states)."""
+    sc = _paper()
+    u = DdaUnit()
+    u.setup(sc)
+    w = sc.water
+    rng = np.random.default_rng(7)
+    base_p = hydrostatic_pressure(sc.probes.points, w.still_level, w.density, w.gravity)
+    t, dt = 0.0, 2e-3
+    for _ in range(100):
+        u.step(t, dt, {"pressure": base_p})
+        t += dt
+    blob = u.save()
+    t_saved = t
+    drive = [base_p * (1 + 0.2 * rng.standard_normal()) for _ in range(100)]
+    first = []
+    for k in range(100):
+        first.append(u.step(t, dt, {"pressure": drive[k]})["pose"].copy())
+        t += dt
+    cs1 = u.contact_state()
+    u.restore(blob)
+    t = t_saved
+    for k in range(100):
+        pose = u.step(t, dt, {"pressure": drive[k]})["pose"]
+        assert np.array_equal(pose, first[k])
+        t += dt
+    cs2 = u.contact_state()
+    for key in cs1:
+        assert np.array_equal(cs1[key], cs2[key])
+    assert np.any(first[-1] != first[0])  # the drive did move something
+
+
+def test_cli_settles_paper_scene(capsys):
+    """`cosim dda` runs the solid alone under gravity and static water and prints a table."""
+    from orchestrator.cli import main
+
+    assert main(["dda", "scenarios/paper-caisson.toml", "--duration", "0.2"]) == 0
+    out = capsys.readouterr().out
+    assert "caisson" in out and "unit6" in out
+    assert main(["dda", "scenarios/paper-caisson.toml", "--duration", "-1"]) == 2
