@@ -1,0 +1,91 @@
+"""The OpenFOAM model behind the fluid unit's model interface (advance, wall_pressure,
+eta_at, velocity_at, get_state, set_state, plus probe_pressure and close).
+
+One-way only: the mesh does not move with the caisson (DESIGN.md); a two-way scenario is
+refused. Resolution: fluid.cell_size_m horizontally and half of it vertically (the free
+surface needs the finer spacing). The case is written under <output dir>/openfoam-case so a
+user can open it in ParaView after the run.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from services.fluid.models.openfoam.run import OpenFoamError, OpenFoamRun
+from services.scene.errors import ScenarioError
+from services.scene.model import Scene
+
+
+def case_directory(scene: Scene) -> Path:
+    out = scene.scenario.output.dir or f"out/{scene.name}"
+    return Path(out) / "openfoam-case"
+
+
+class OpenFoamModel:
+    """interFoam run ahead in its own process, read window by window."""
+
+    def __init__(self, scene: Scene, two_way: bool = False, case_dir: Path | None = None,
+                 cell_height: float | None = None) -> None:
+        if two_way:
+            raise ScenarioError("coupling.mode", "the OpenFOAM model is one-way (its mesh does "
+                                "not follow the caisson); use mode = \"one-way\", or the sgn "
+                                "model for two-way coupling")
+        sc = scene.scenario
+        dx = sc.fluid.cell_size_m
+        dy = cell_height if cell_height is not None else dx / 2
+        try:
+            self.run = OpenFoamRun(scene, case_dir or case_directory(scene), dx, dy,
+                                   sc.coupling.window_s, sc.coupling.duration_s,
+                                   max_courant=min(sc.fluid.cfl, 0.9))
+            self.run.prepare()
+            self.run.start()
+        except OpenFoamError as exc:
+            raise ScenarioError("fluid.model", f"openfoam: {exc}") from None
+        self.scene = scene
+        self.t = 0.0
+        self._out = self.run.outputs_at(0.0)
+        front = self.run.front
+        order = np.argsort(scene.probes.points[front, 1])
+        self._front_y = scene.probes.points[front, 1][order]
+        self._front_order = front[order]
+
+    def advance(self, t: float, dt: float, wall_dx: float | None = None) -> None:
+        self.t = t + dt
+        try:
+            self._out = self.run.outputs_at(self.t)
+        except OpenFoamError as exc:
+            raise FloatingPointError(str(exc)) from exc
+
+    def probe_pressure(self) -> np.ndarray:
+        """Gauge pressure at every probe of the scene (caisson front and crest sampled)."""
+        return self._out["pressure"]
+
+    def wall_pressure(self, y: np.ndarray) -> np.ndarray:
+        p = self._out["pressure"][self._front_order]
+        return np.interp(y, self._front_y, p, left=p[0] if len(p) else 0.0, right=0.0)
+
+    def _at_gauges(self, x: np.ndarray, key: str) -> np.ndarray:
+        gx = self.scene.gauges.x
+        x = np.asarray(x, dtype=float)
+        idx = [int(np.argmin(np.abs(gx - xi))) for xi in x.reshape(-1)]
+        if any(abs(gx[i] - xi) > 1e-9 for i, xi in zip(idx, x.reshape(-1), strict=True)):
+            raise ValueError("the OpenFOAM model samples the scene's gauges only")
+        return self._out[key][idx]
+
+    def eta_at(self, x: np.ndarray) -> np.ndarray:
+        return self._at_gauges(x, "eta")
+
+    def velocity_at(self, x: np.ndarray) -> np.ndarray:
+        return self._at_gauges(x, "velocity")
+
+    def get_state(self) -> dict:
+        return {"t": self.t}
+
+    def set_state(self, state: dict) -> None:
+        self.t = float(state["t"])
+        self._out = self.run.outputs_at(self.t)
+
+    def close(self) -> None:
+        self.run.close()
