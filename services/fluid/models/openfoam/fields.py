@@ -10,8 +10,8 @@ import math
 
 import numpy as np
 
-from services.fluid.models.solitary import SolitaryWave
 from services.fluid.models.openfoam.case import CaseGeometry
+from services.fluid.models.solitary import SolitaryWave
 
 
 def start_crest(wave: SolitaryWave, tail: float = 1e-3) -> float:
