@@ -43,8 +43,8 @@ def window_count(duration_s: float, window_s: float) -> int:
 def _setup(name: str, unit: Unit, scene: Scene) -> Ports:
     try:
         return unit.setup(scene)
-    except (KeyboardInterrupt, SystemExit):
-        raise
+    except (KeyboardInterrupt, SystemExit, ScenarioError):
+        raise  # a scenario the unit cannot run is the user's to fix: exit status 2
     except BaseException as exc:
         raise RunFailure(name, "setup", 0, 0.0, 0.0, f"{type(exc).__name__}: {exc}") from exc
 
@@ -108,6 +108,17 @@ def run_coupled(
         gf, gd = GuardedUnit("fluid", fluid, pf), GuardedUnit("dda", dda, pd)
     except RunFailure as exc:
         failure = exc
+    except BaseException:
+        for obs in observers:  # nothing was started: let observers drop what they hold
+            abort = getattr(obs, "abort", None)
+            if abort is not None:
+                abort()
+        for unit in (fluid, dda):
+            try:
+                unit.close()
+            except Exception:
+                pass
+        raise
     info = RunInfo(scene, scenario_text or scene.source_text, n, dt, cs.scheme, cs.mode,
                    units_info)
     started: list[Observer] = []

@@ -199,6 +199,13 @@ class McapLogger:
         elif self._enc is not None:
             self._enc.window(rec)
 
+    def abort(self) -> None:
+        """The run never started: stop the writer and remove its file."""
+        if self._child is not None:
+            child, self._child = self._child, None
+            child.abort()
+            self.path.unlink(missing_ok=True)
+
     def finish(self, status: RunStatus) -> None:
         if self._child is not None:
             child, self._child = self._child, None

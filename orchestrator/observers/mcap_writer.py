@@ -94,6 +94,10 @@ class WriterProcess:
         self._err.seek(0)
         return self._err.read().decode(errors="replace").strip()[-2000:]
 
+    def abort(self) -> None:
+        self.proc.kill()
+        self.proc.wait(30)
+
     def finish(self, status: dict, timeout: float = 300.0) -> None:
         try:
             self.send(("finish", status))

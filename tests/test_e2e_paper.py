@@ -1,0 +1,133 @@
+"""End to end with the real units: the paper scenario (Fig. 5) with the SGN fluid and the
+DDA solid through `cosim run`, the MCAP log read back, replay from the recorded pressure, and
+the added-mass stability of two-way coupling with a light caisson.
+
+Stability reference: Causin, Gerbeau & Nobile (2005), "Added-mass effect in the design of
+partitioned algorithms for fluid-structure problems": staggered (explicit serial) coupling is
+unstable once the fluid's added mass exceeds the structure's, whatever the window; strongly
+coupled (implicit) iterations converge. The SGN wall's added mass is rho h^2 / sqrt(3) per
+metre (linear SGN, see tests/test_fluid_sgn.py), about 29 t/m for the 7 m of water at the
+wall; the light caisson below is 0.5 m x 13 m of density 800 kg/m3, 5.2 t/m, not buoyant
+enough to float (7 m submerged: 3.6 t/m of displaced water)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from orchestrator.cli import main
+from orchestrator.readback import read_run
+from orchestrator.testing import Faulty, check_run_log
+from orchestrator.transports import inproc
+
+SCEN = "scenarios/paper-caisson.toml"
+DURATION = 1.0
+WINDOW_TOPICS = ("/fluid/pressure", "/fluid/eta", "/dda/pose", "/dda/contacts", "/dda/blocks",
+                 "/coupling/window")
+LIGHT = ["materials.light.density_kg_m3=800.0", "materials.light.young_modulus_Pa=5e10",
+         "materials.light.poisson_ratio=0.3", 'caisson.material="light"', "caisson.width_m=0.5",
+         "contact.friction_coefficient=0.0", 'coupling.mode="two-way"', "coupling.duration_s=0.5"]
+
+
+def _sets(items: list[str]) -> list[str]:
+    return [a for s in items for a in ("--set", s)]
+
+
+@pytest.fixture(scope="module")
+def paper_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paper")
+    code = main(["run", SCEN, "--out", str(out), "--fluid", "sgn", "--no-progress",
+                 "--set", f"coupling.duration_s={DURATION}"])
+    assert code == 0
+    return out
+
+
+def test_paper_run_log_reads_back_complete_and_valid(paper_run) -> None:
+    n = round(DURATION / 0.01)
+    counts = check_run_log(paper_run / "run.mcap")  # schemas, increasing times, windows 0..n-1
+    for topic in WINDOW_TOPICS:
+        assert counts.get(topic) == n, topic
+    assert counts["/scene"] == 1 and counts["/scene/geometry"] == 1
+    run = read_run(paper_run / "run.mcap")
+    assert run.scene["units"]["fluid"]["model"] == "sgn"
+    assert run.status["status"] == "completed"
+    assert np.allclose(run.t, 0.01 * np.arange(1, n + 1), rtol=0, atol=1e-12)
+    # the solitary wave enters at the inlet: P1 (x = 26 m) sees it rise within the first second
+    assert run.eta[-1, 0] > 1.0
+    s = json.loads((paper_run / "summary.json").read_text())
+    assert s["windows"] == n and s["units"]["fluid"]["model"] == "sgn"
+    assert {"horizontal_N_per_m", "time_s"} <= set(s["peak_force"])
+    assert len(s["armour"]) == 6
+
+
+def test_paper_report_draws_every_figure(paper_run, tmp_path) -> None:
+    assert main(["report", str(paper_run / "run.mcap"), "--out", str(tmp_path)]) == 0
+    assert len(list(tmp_path.glob("*.png"))) == 5
+
+
+def test_replay_unchanged_reproduces_recorded_poses(paper_run) -> None:
+    out = paper_run / "replay-same"
+    assert main(["replay", str(paper_run / "run.mcap"), "--out", str(out), "--no-progress"]) == 0
+    rec, rep = read_run(paper_run / "run.mcap"), read_run(out / "replay.mcap")
+    assert rep.n_windows == rec.n_windows
+    assert np.abs(rep.pose - rec.pose).max() <= 1e-12
+    assert np.abs(rec.pose).max() > 1e-4  # the units did move (settling), so this is a test
+
+
+def test_replay_with_other_friction_gives_other_poses(paper_run) -> None:
+    out = paper_run / "replay-mu"
+    assert main(["replay", str(paper_run / "run.mcap"), "--out", str(out), "--no-progress",
+                 "--set", "contact.friction_coefficient=0.1"]) == 0
+    rec, rep = read_run(paper_run / "run.mcap"), read_run(out / "replay.mcap")
+    assert np.abs(rep.pose - rec.pose).max() > 1e-6
+
+
+def test_replay_with_other_probe_layout_is_refused(paper_run, capsys) -> None:
+    code = main(["replay", str(paper_run / "run.mcap"), "--set", "probes.spacing_m=0.25"])
+    assert code == 2
+    assert "probe layout differs from the recording" in capsys.readouterr().err
+
+
+def _light(tmp_path, scheme: str, acc: str = "aitken"):
+    out = tmp_path / f"{scheme}-{acc}"
+    code = main(["run", SCEN, "--out", str(out), "--fluid", "sgn", "--no-progress",
+                 "--coupling", scheme, *_sets([*LIGHT, f'coupling.acceleration="{acc}"'])])
+    run = read_run(out / "run.mcap")
+    ci = run.scene["wall"]["block"]
+    return code, run, np.abs(run.pose[:, ci]).max(axis=0)
+
+
+def test_light_caisson_explicit_serial_diverges(tmp_path) -> None:
+    code, run, peak = _light(tmp_path, "serial")
+    ci = run.scene["wall"]["block"]
+    dx = np.abs(run.pose[:, ci, 0])
+    assert run.n_windows >= 20
+    # a perturbation at round-off level grows by orders of magnitude window after window:
+    # the caisson is thrown about by decimetres and tenths of a radian (or a unit gives up)
+    assert dx[-10:].max() > 1e3 * dx[:10].max()
+    assert code != 0 or (peak[0] > 0.05 and peak[2] > 0.01)
+
+
+@pytest.mark.parametrize("acc,cap", [("aitken", 10), ("iqn-ils", 10)])
+def test_light_caisson_implicit_converges(tmp_path, acc: str, cap: int) -> None:
+    code, run, peak = _light(tmp_path, "implicit", acc)
+    assert code == 0
+    its = np.array([w["iterations"] for w in run.windows])
+    assert all(w["converged"] for w in run.windows)
+    assert its.max() <= cap and its.min() >= 2  # it did iterate (two-way), within the bound
+    assert peak[0] < 1e-4 and peak[2] < 1e-4  # the caisson stays put
+
+
+def test_nan_from_the_real_fluid_stops_the_run(tmp_path, monkeypatch, capsys) -> None:
+    real = inproc.make_fluid
+    monkeypatch.setattr(inproc, "make_fluid",
+                        lambda model=None: Faulty(real(model), "fluid", 5, "nan", "pressure"))
+    out = tmp_path / "nan"
+    code = main(["run", SCEN, "--out", str(out), "--no-progress", "--set",
+                 "coupling.duration_s=0.1"])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "unit 'fluid'" in err and "signal 'pressure'" in err and "window 5" in err
+    assert check_run_log(out / "run.mcap")["/dda/pose"] == 5
