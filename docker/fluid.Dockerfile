@@ -1,0 +1,18 @@
+# The fluid unit as a ZeroMQ service; OpenFOAM v1912 from Debian for the `openfoam` model.
+FROM python:3.11-slim-bookworm
+ENV PIP_NO_CACHE_DIR=1 PYTHONUNBUFFERED=1 WM_PROJECT_DIR=/usr/share/openfoam
+RUN apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends \
+        openfoam && rm -rf /var/lib/apt/lists/*
+WORKDIR /app
+COPY pyproject.toml README.md ./
+COPY services ./services
+COPY orchestrator ./orchestrator
+COPY fmus ./fmus
+COPY scenarios ./scenarios
+RUN python -m venv /venv && /venv/bin/pip install --upgrade pip && /venv/bin/pip install .
+ENV PATH=/venv/bin:$PATH
+# interFoam refuses nothing as root, but there is no reason to run as root.
+RUN useradd --create-home cosim
+USER cosim
+EXPOSE 5555
+CMD ["python", "-m", "services.fluid", "--bind", "tcp://0.0.0.0:5555"]

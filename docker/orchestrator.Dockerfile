@@ -1,0 +1,14 @@
+# The orchestrator: `cosim` stepping the fluid and DDA services over ZeroMQ.
+FROM python:3.11-slim-bookworm
+ENV PIP_NO_CACHE_DIR=1 PYTHONUNBUFFERED=1
+WORKDIR /app
+COPY pyproject.toml README.md ./
+COPY services ./services
+COPY orchestrator ./orchestrator
+COPY fmus ./fmus
+COPY scenarios ./scenarios
+RUN python -m venv /venv && /venv/bin/pip install --upgrade pip && /venv/bin/pip install .
+ENV PATH=/venv/bin:$PATH
+RUN useradd --create-home cosim && mkdir -p /app/out && chown cosim /app/out
+USER cosim
+ENTRYPOINT ["cosim"]
