@@ -41,12 +41,14 @@ class Windows:
 
     def start(self, info: RunInfo) -> None:
         self.orch: list[float] = []
+        self.steps: list[tuple[float, float]] = []
         self.t0 = time.perf_counter()
 
     def window(self, rec) -> None:
         if not self.orch:
             self.t0 = time.perf_counter()  # the loop's clock starts after window 0
         self.orch.append(rec.wall["orchestrator"])
+        self.steps.append((rec.wall["fluid"], rec.wall["dda"]))
         self.t1 = time.perf_counter()
 
     def finish(self, status: RunStatus) -> None:
@@ -129,7 +131,10 @@ def main() -> int:
         "mcap_writer": "in-process" if args.inprocess_log else "child process",
         "mcap_bytes": size,
         "wall_per_window_us": per_window_wall_us,
-        "unit_steps_per_window_us": {k: v / len(win.orch) * 1e6 for k, v in out.step_s.items()},
+        "unit_steps_per_window_us": {
+            k: float(np.mean([s[i] for s in win.steps[1:]]) * 1e6)
+            for i, k in enumerate(("fluid", "dda"))},
+        "window0_steps_s": {"fluid": win.steps[0][0], "dda": win.steps[0][1]},
         "overhead_accounted_us_per_window": {
             "mean": accounted_us, "median": float(np.median(orch) * 1e6),
             "p95": float(np.percentile(orch, 95) * 1e6)},

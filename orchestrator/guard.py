@@ -56,8 +56,10 @@ class GuardedUnit:
                 raise SignalError(
                     self.name, name, f"shape {a.shape}, expected {shape} (declared by setup)"
                 )
-            if not np.isfinite(a).all():
+            if not np.isfinite(a.sum()):  # one reduction; NaN and Inf propagate into it
                 bad = np.flatnonzero(~np.isfinite(a.ravel()))
+                if bad.size == 0:
+                    raise SignalError(self.name, name, "values too large (their sum overflows)")
                 kind = "NaN" if np.isnan(a.ravel()[bad[0]]) else "Inf"
                 raise SignalError(
                     self.name, name,

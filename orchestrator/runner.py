@@ -74,7 +74,7 @@ def _contacts(dda: GuardedUnit) -> dict[str, np.ndarray] | None:
     out = {}
     for k in CONTACT_KEYS:
         a = np.asarray(c[k])
-        if a.dtype.kind == "f" and not np.isfinite(a).all():
+        if a.dtype.kind == "f" and not np.isfinite(a.sum()):
             raise SignalError(dda.name, f"contacts.{k}", "NaN or Inf in the contact state")
         out[k] = a
     return out

@@ -69,6 +69,12 @@ class WriterProcess:
         assert self.proc.stdin is not None
         self._fd = self.proc.stdin.fileno()
         self._ready = False
+        try:  # a deep pipe absorbs the writer's hiccups (Linux: up to pipe-max-size, 1 MiB)
+            import fcntl
+
+            fcntl.fcntl(self._fd, getattr(fcntl, "F_SETPIPE_SZ", 1031), 1 << 20)
+        except (OSError, ImportError):
+            pass
 
     def wait_ready(self) -> None:
         """Block until the child has imported its modules and opened the file."""
