@@ -131,3 +131,41 @@ def test_nan_from_the_real_fluid_stops_the_run(tmp_path, monkeypatch, capsys) ->
     assert code == 1
     assert "unit 'fluid'" in err and "signal 'pressure'" in err and "window 5" in err
     assert check_run_log(out / "run.mcap")["/dda/pose"] == 5
+
+
+def test_parallel_run_replays_with_the_lagged_pressure(tmp_path) -> None:
+    """Jacobi coupling drives the DDA with the previous window's pressure; the replay must
+    follow the same lag to reproduce the poses."""
+    out = tmp_path / "par"
+    assert main(["run", SCEN, "--out", str(out), "--coupling", "parallel", "--no-progress",
+                 "--set", "coupling.duration_s=0.3"]) == 0
+    run = read_run(out / "run.mcap")
+    assert [w["pressure_from_window"] for w in run.windows[:3]] == [0, 0, 1]
+    assert main(["replay", str(out / "run.mcap"), "--no-progress"]) == 0
+    rep = read_run(out / "replay" / "replay.mcap")
+    assert np.abs(rep.pose - run.pose).max() <= 1e-12
+
+
+def test_ctrl_c_finishes_the_log(tmp_path) -> None:
+    """SIGINT to a running `cosim run`: exit status 130, a finished log of the windows done."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "int"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "orchestrator.cli", "run", SCEN, "--out", str(out),
+         "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 60
+    while not (out / "run.mcap").exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err.decode()
+    run = read_run(out / "run.mcap")
+    assert run.status["status"] == "interrupted"
+    assert 0 < run.n_windows < 3000
+    counts = check_run_log(out / "run.mcap")
+    assert counts["/dda/pose"] == counts["/coupling/window"] == run.n_windows

@@ -141,3 +141,19 @@ def test_replay_refuses_two_way_runs(toys, tmp_path, capsys) -> None:
     capsys.readouterr()
     assert main(["replay", str(out / "run.mcap")]) == 2
     assert "two-way" in capsys.readouterr().err
+
+
+def test_progress_bar_quiet_off_terminal_and_shown_on_request(capsys) -> None:
+    from orchestrator.observers.progress import ProgressBar
+    from orchestrator.runner import run_coupled
+    from services.scene import load_scene
+
+    scene = load_scene(SCEN, ["coupling.duration_s=0.2"])
+    quiet = ProgressBar()
+    assert not quiet.enabled  # pytest captures stdout: not a terminal
+    run_coupled(scene, ToyFluid(), ToySolid(), [quiet])
+    assert capsys.readouterr().out == ""
+    shown = ProgressBar(enabled=True, refresh_s=0.0)
+    run_coupled(scene, ToyFluid(), ToySolid(), [shown])
+    text = capsys.readouterr().out
+    assert "windows/s" in text and "t = 0.20/0.20 s" in text
