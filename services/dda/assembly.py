@@ -13,9 +13,10 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import spsolve
+from scipy.sparse.linalg import LinearOperator, bicgstab, spsolve
 
 DENSE_LIMIT = 96  # unknowns up to which a dense LU beats the sparse solver
+ITER_RTOL = 1e-12  # relative residual of the iterative solve
 
 
 @nb.njit(cache=True)
@@ -144,7 +145,96 @@ def assemble_coo(kd, gn, gs, ann, ass, asn, bv, be, midx):
     return rows[:n], cols[:n], vals[:n]
 
 
-def solve(kd, gn, gs, ann, ass, asn, bv, be, midx, rhs) -> np.ndarray:
+@nb.njit(cache=True)
+def assemble_bsr(kd, gn, gs, ann, ass, asn, bv, be, midx):
+    """Block-sparse (BSR) form of Eq. 20: data (nblk, 6, 6), indices, indptr; the 6x6
+    submatrices K_ij of Eq. 20 with duplicates summed, rows sorted."""
+    nm = kd.shape[0]
+    m = bv.shape[0]
+    cap = nm + 4 * m
+    keys = np.empty(cap, np.int64)
+    src = np.empty(cap, np.int64)  # -1 - b: diagonal block b; else 4 c + 2 s1 + s2
+    n = 0
+    for b in range(nm):
+        keys[n] = b * nm + b
+        src[n] = -1 - b
+        n += 1
+    for c in range(m):
+        if ann[c] == 0.0 and ass[c] == 0.0 and asn[c] == 0.0:
+            continue
+        ids = (midx[bv[c]], midx[be[c]])
+        for s1 in range(2):
+            i = ids[s1]
+            if i < 0:
+                continue
+            for s2 in range(2):
+                j = ids[s2]
+                if j < 0:
+                    continue
+                keys[n] = i * nm + j
+                src[n] = 4 * c + 2 * s1 + s2
+                n += 1
+    keys = keys[:n]
+    src = src[:n]
+    order = np.argsort(keys, kind="mergesort")
+    nblk = 0
+    last = -1
+    for a in range(n):
+        k = keys[order[a]]
+        if k != last:
+            nblk += 1
+            last = k
+    data = np.zeros((nblk, 6, 6))
+    indices = np.empty(nblk, np.int32)
+    indptr = np.zeros(nm + 1, np.int32)
+    diag = np.empty(nm, np.int64)
+    q = -1
+    last = -1
+    for a in range(n):
+        o = order[a]
+        k = keys[o]
+        if k != last:
+            q += 1
+            last = k
+            r = k // nm
+            indices[q] = k % nm
+            indptr[r + 1] += 1
+            if k % nm == r:
+                diag[r] = q
+        s = src[o]
+        if s < 0:
+            data[q] += kd[-1 - s]
+        else:
+            c = s // 4
+            data[q] += _contact_block(gn, gs, ann, ass, asn, c, (s // 2) % 2, s % 2)
+    for r in range(nm):
+        indptr[r + 1] += indptr[r]
+    return data, indices, indptr, diag
+
+
+def _iterative(kd, gn, gs, ann, ass, asn, bv, be, midx, rhs, x0):
+    """BiCGSTAB on the BSR matrix with a block-Jacobi (6x6 inverse) preconditioner; the
+    inertia term 2M/dt^2 makes Eq. 18 strongly block-diagonal, so it converges in a few
+    iterations. Falls back to a sparse LU when it does not."""
+    nm = kd.shape[0]
+    n = 6 * nm
+    data, indices, indptr, diag = assemble_bsr(kd, gn, gs, ann, ass, asn, bv, be, midx)
+    a = sp.bsr_matrix((data, indices, indptr), shape=(n, n))
+    inv = np.linalg.inv(data[diag])
+
+    def prec(v):
+        return np.einsum("bij,bj->bi", inv, v.reshape(nm, 6)).reshape(-1)
+
+    b = rhs.reshape(-1)
+    x, info = bicgstab(a, b, x0=None if x0 is None else x0.reshape(-1),
+                       M=LinearOperator((n, n), prec), rtol=ITER_RTOL, atol=0.0,
+                       maxiter=500)
+    if info != 0:
+        x = spsolve(a.tocsc(), b, permc_spec="MMD_AT_PLUS_A")
+    return x.reshape(nm, 6)
+
+
+def solve(kd, gn, gs, ann, ass, asn, bv, be, midx, rhs, x0=None) -> np.ndarray:
     """Assemble Eq. 20 and solve for the step displacements D (n_mov, 6)."""
     nm = kd.shape[0]
     if nm == 0:
@@ -152,6 +242,12 @@ def solve(kd, gn, gs, ann, ass, asn, bv, be, midx, rhs) -> np.ndarray:
     if 6 * nm <= DENSE_LIMIT:
         a = assemble_dense(kd, gn, gs, ann, ass, asn, bv, be, midx)
         return np.linalg.solve(a, rhs.reshape(-1)).reshape(nm, 6)
+    return _iterative(kd, gn, gs, ann, ass, asn, bv, be, midx, rhs, x0)
+
+
+def solve_direct(kd, gn, gs, ann, ass, asn, bv, be, midx, rhs) -> np.ndarray:
+    """Reference: the same system by a sparse LU (for tests of the fast paths)."""
+    nm = kd.shape[0]
     rows, cols, vals = assemble_coo(kd, gn, gs, ann, ass, asn, bv, be, midx)
     a = sp.csc_matrix((vals, (rows, cols)), shape=(6 * nm, 6 * nm))
-    return spsolve(a, rhs.reshape(-1), permc_spec="COLAMD").reshape(nm, 6)
+    return spsolve(a, rhs.reshape(-1), permc_spec="MMD_AT_PLUS_A").reshape(nm, 6)

@@ -206,7 +206,8 @@ class DdaModel:
             asn = np.where(state == SLIDE, -sgn * mu * kn, 0.0)
             rhs = rhs0.copy()
             assembly.contact_rhs(gn, gs, ann, ass, asn, d0, ds0, bv, be, self.midx, rhs)
-            dm = assembly.solve(kd, gn, gs, ann, ass, asn, bv, be, self.midx, rhs)
+            dm = assembly.solve(kd, gn, gs, ann, ass, asn, bv, be, self.midx, rhs,
+                                x0=dm if _it else None)
             dfull = np.zeros((self.nb, 6))
             dfull[self.mov] = dm
             dd = np.concatenate([dfull[bv], dfull[be]], axis=1)
@@ -226,7 +227,7 @@ class DdaModel:
             lk = closed & ~opening & (state == LOCK)
             shear = ks * (ds0 + dsi)
             cap = mu * np.maximum(normal, 0.0) + np.where(bond, p.cohesion * ell, 0.0)
-            slip = lk & (np.abs(shear) > cap)
+            slip = lk & (np.abs(shear) > cap + ks * eps)  # hysteresis band ks eps
             new[slip] = SLIDE
             nsgn[slip] = np.sign(ds0 + dsi)[slip].astype(np.int8)
             bond &= ~slip

@@ -1,0 +1,139 @@
+"""Benchmark of the DDA solid unit (issue 3): wall time per simulated second for the paper
+scene, and time per step for brick walls on a fixed base (as ntdda's, FACTS.md) and for a
+loose pile. Prints the figures and writes bench/results/dda_steps.json. Never fails on time.
+
+    .venv/bin/python bench/dda_steps.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from services.dda.loads import hydrostatic_pressure
+from services.dda.testing import box, model, rotated
+from services.dda.unit import DdaUnit
+from services.scene import load_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def brick_wall(n: int, per_row: int | None = None, w: float = 1.0, h: float = 0.5):
+    """About n bricks in running bond on a fixed base: odd rows start and end with a half
+    brick, so every brick is supported under its centroid (as ntdda's brick-wall example)."""
+    per_row = per_row or max(2, int(round(np.sqrt(2.0 * n))))
+    polys = []
+    row = 0
+    while len(polys) < n:
+        y0, y1 = row * h, (row + 1) * h
+        if row % 2 == 0:
+            edges = [c * w for c in range(per_row + 1)]
+        else:
+            edges = [0.0] + [(c + 0.5) * w for c in range(per_row)] + [per_row * w]
+        for a, b in zip(edges[:-1], edges[1:], strict=True):
+            if len(polys) == n:
+                break
+            polys.append(box(a, y0, b, y1))
+        row += 1
+    base = box(-2.0, -1.0, per_row * w + 2.0, 0.0)
+    return [base, *polys], [True] + [False] * len(polys)
+
+
+def loose_pile(n: int, seed: int = 1):
+    """n slightly rotated bricks with gaps, falling into a bin (a pile that settles)."""
+    rng = np.random.default_rng(seed)
+    per_row = max(2, int(round(np.sqrt(2.0 * n))))
+    polys = []
+    for k in range(n):
+        r, c = divmod(k, per_row)
+        cx, cy = 0.6 + c * 1.15 + 0.1 * rng.random(), 0.3 + r * 0.56
+        polys.append(rotated(box(-0.5, -0.25, 0.5, 0.25), rng.uniform(-0.1, 0.1)) + [cx, cy])
+    width = per_row * 1.15 + 0.6
+    top = (n // per_row + 2) * 0.56 + 1.0
+    bin_ = [box(-1.0, -1.0, width + 1.0, 0.0), box(-1.0, 0.0, 0.0, top),
+            box(width, 0.0, width + 1.0, top)]
+    return bin_ + polys, [True] * 3 + [False] * n
+
+
+def time_steps(polys, fixed, steps: int, warm: int = 20, dt: float = 1e-3) -> dict:
+    m = model(polys, fixed, friction=0.6, dt_max=dt)
+    m.advance(warm * dt)  # compile, first contacts
+    st = dict(m.stats)
+    t0 = time.perf_counter()
+    m.advance(steps * dt)
+    wall = time.perf_counter() - t0
+    sub = m.stats["substeps"] - st["substeps"]
+    it = m.stats["iterations"] - st["iterations"]
+    return {"blocks": int(sum(not f for f in fixed)), "ms_per_step": 1e3 * wall / sub,
+            "substeps": sub, "iterations_per_step": it / sub,
+            "contacts": int(m.contact_state()["state"].size)}
+
+
+def paper_scene(duration: float, shape: str) -> dict:
+    scene = load_scene(ROOT / "scenarios/paper-caisson.toml", [f"armour.shape={shape}"])
+    u = DdaUnit()
+    u.setup(scene)
+    w = scene.water
+    window = 0.01
+    n = round(duration / window)
+    t = 0.0
+    u.step(0.0, window, {})  # numba warm-up
+    t0 = time.perf_counter()
+    for _ in range(n):
+        p = hydrostatic_pressure(u.probe_points(), w.still_level, w.density, w.gravity)
+        pose = u.step(t, window, {"pressure": p})["pose"]
+        t += window
+    wall = time.perf_counter() - t0
+    stats = u.model.stats
+    mov = ~np.array([b.fixed for b in scene.blocks])
+    return {"shape": shape, "simulated_s": duration, "wall_s": wall,
+            "wall_per_simulated_s": wall / duration, "dt_s": scene.scenario.dda.time_step_s,
+            "substeps": stats["substeps"], "max_displacement_m":
+            float(np.abs(pose[mov, :2]).max()), "wall_for_30s_s": 30.0 * wall / duration}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--quick", action="store_true", help="shorter runs")
+    args = ap.parse_args()
+    out: dict = {"machine": platform.processor() or platform.machine(),
+                 "python": platform.python_version(), "paper_scene": [], "brick_wall": [],
+                 "loose_pile": []}
+    dur = 5.0 if args.quick else 30.0
+    for shape in ("cube", "tetrapod", "accropod"):
+        r = paper_scene(dur, shape)
+        out["paper_scene"].append(r)
+        print(f"paper scene ({shape:8s}): {r['wall_per_simulated_s']:.3f} s wall per simulated "
+              f"s at dt = {r['dt_s']:g} s ({r['wall_for_30s_s']:.1f} s for 30 s)", flush=True)
+    for n in (10, 100, 211, 1000, 1621):
+        steps = 200 if n <= 211 else (40 if n <= 1000 else 20)
+        if args.quick:
+            steps = max(10, steps // 4)
+        r = time_steps(*brick_wall(n), steps=steps)
+        out["brick_wall"].append(r)
+        print(f"brick wall N = {n:5d}: {r['ms_per_step']:8.3f} ms/step "
+              f"({r['contacts']} contacts, {r['iterations_per_step']:.2f} open-close it/step)",
+              flush=True)
+    for n in (10, 100, 1000):
+        steps = 200 if n <= 100 else 40
+        if args.quick:
+            steps = max(10, steps // 4)
+        r = time_steps(*loose_pile(n), steps=steps)
+        out["loose_pile"].append(r)
+        print(f"loose pile N = {n:5d}: {r['ms_per_step']:8.3f} ms/step "
+              f"({r['contacts']} contacts, {r['iterations_per_step']:.2f} open-close it/step)",
+              flush=True)
+    out["ntdda_reference_ms_per_step"] = {"19": 0.061, "211": 2.7, "821": 45.0, "1621": 189.0}
+    path = ROOT / "bench/results/dda_steps.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=2))
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
