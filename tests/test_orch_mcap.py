@@ -71,3 +71,50 @@ def test_writer_finishes_the_file_when_the_orchestrator_vanishes(tmp_path) -> No
     assert counts["/dda/pose"] == 3
     st = read_run(path).status
     assert st["status"] == "failed" and "without finishing" in st["message"]
+
+
+def _to_foxglove(obj, cls):
+    """Rebuild a JSON SceneUpdate with foxglove-sdk's own classes: an unknown field name or a
+    wrong type raises, so this checks the JSON against Foxglove's schema."""
+    import foxglove.messages as fm
+
+    nested = {
+        "SceneUpdate": {"deletions": "SceneEntityDeletion", "entities": "SceneEntity"},
+        "SceneEntity": {"timestamp": "Timestamp", "lifetime": "Duration",
+                        "metadata": "KeyValuePair", "lines": "LinePrimitive"},
+        "LinePrimitive": {"pose": "Pose", "points": "Point3", "color": "Color",
+                          "colors": "Color"},
+        "Pose": {"position": "Vector3", "orientation": "Quaternion"},
+    }
+    kw = {}
+    for key, val in obj.items():
+        sub = nested.get(cls, {}).get(key)
+        if cls == "LinePrimitive" and key == "type":
+            val = {t.value: t for t in (fm.LinePrimitiveLineType.LineStrip,
+                                        fm.LinePrimitiveLineType.LineLoop,
+                                        fm.LinePrimitiveLineType.LineList)}[val]
+        elif isinstance(val, list) and sub:
+            val = [_to_foxglove(v, sub) for v in val]
+        elif isinstance(val, dict) and sub:
+            val = _to_foxglove(val, sub)
+        elif isinstance(val, list) and val:
+            raise AssertionError(f"{cls}.{key}: unexpected non-empty list")
+        kw[key] = val
+    return getattr(fm, cls)(**kw)
+
+
+def test_block_scene_is_a_foxglove_scene_update(tmp_path) -> None:
+    scene = load_scene("scenarios/paper-caisson.toml", ["coupling.duration_s=0.03"])
+    path = tmp_path / "run.mcap"
+    run_coupled(scene, ToyFluid(), ToySolid(), [McapLogger(path)])
+    msgs = [(t, m) for t, _lt, m in _messages(path) if t in ("/dda/blocks", "/scene/geometry")]
+    assert [t for t, _ in msgs] == ["/scene/geometry"] + ["/dda/blocks"] * 3
+    for _t, m in msgs:
+        upd = _to_foxglove(m, "SceneUpdate")
+        assert len(upd.encode()) > 0
+    ids = {e["id"] for e in msgs[1][1]["entities"]}
+    assert ids == {b.name for b in scene.blocks if not b.fixed}
+    # the section is drawn upright: scene y goes to Foxglove's z
+    cais = next(e for e in msgs[1][1]["entities"] if e["id"] == "caisson")
+    zs = [p["z"] for p in cais["lines"][0]["points"]]
+    assert abs(max(zs) - scene.wall.y_top) < 1e-9
