@@ -8,6 +8,7 @@ loose pile. Prints the figures and writes bench/results/dda_steps.json. Never fa
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import platform
 import time
@@ -26,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def brick_wall(n: int, per_row: int | None = None, w: float = 1.0, h: float = 0.5):
     """About n bricks in running bond on a fixed base: odd rows start and end with a half
     brick, so every brick is supported under its centroid (as ntdda's brick-wall example)."""
-    per_row = per_row or max(2, int(round(np.sqrt(2.0 * n))))
+    per_row = per_row or max(2, round(np.sqrt(2.0 * n)))
     polys = []
     row = 0
     while len(polys) < n:
@@ -35,7 +36,7 @@ def brick_wall(n: int, per_row: int | None = None, w: float = 1.0, h: float = 0.
             edges = [c * w for c in range(per_row + 1)]
         else:
             edges = [0.0] + [(c + 0.5) * w for c in range(per_row)] + [per_row * w]
-        for a, b in zip(edges[:-1], edges[1:], strict=True):
+        for a, b in itertools.pairwise(edges):
             if len(polys) == n:
                 break
             polys.append(box(a, y0, b, y1))
@@ -47,12 +48,13 @@ def brick_wall(n: int, per_row: int | None = None, w: float = 1.0, h: float = 0.
 def loose_pile(n: int, seed: int = 1):
     """n slightly rotated bricks with gaps, falling into a bin (a pile that settles)."""
     rng = np.random.default_rng(seed)
-    per_row = max(2, int(round(np.sqrt(2.0 * n))))
+    per_row = max(2, round(np.sqrt(2.0 * n)))
     polys = []
     for k in range(n):
         r, c = divmod(k, per_row)
         cx, cy = 0.6 + c * 1.15 + 0.1 * rng.random(), 0.3 + r * 0.56
-        polys.append(rotated(box(-0.5, -0.25, 0.5, 0.25), rng.uniform(-0.1, 0.1)) + [cx, cy])
+        brick = rotated(box(-0.5, -0.25, 0.5, 0.25), rng.uniform(-0.1, 0.1))
+        polys.append(brick + np.array([cx, cy]))
     width = per_row * 1.15 + 0.6
     top = (n // per_row + 2) * 0.56 + 1.0
     bin_ = [box(-1.0, -1.0, width + 1.0, 0.0), box(-1.0, 0.0, 0.0, top),
@@ -60,18 +62,27 @@ def loose_pile(n: int, seed: int = 1):
     return bin_ + polys, [True] * 3 + [False] * n
 
 
-def time_steps(polys, fixed, steps: int, warm: int = 20, dt: float = 1e-3) -> dict:
-    m = model(polys, fixed, friction=0.6, dt_max=dt)
-    m.advance(warm * dt)  # compile, first contacts
+def _window(m, steps: int, dt: float) -> dict:
     st = dict(m.stats)
     t0 = time.perf_counter()
     m.advance(steps * dt)
     wall = time.perf_counter() - t0
     sub = m.stats["substeps"] - st["substeps"]
     it = m.stats["iterations"] - st["iterations"]
-    return {"blocks": int(sum(not f for f in fixed)), "ms_per_step": 1e3 * wall / sub,
-            "substeps": sub, "iterations_per_step": it / sub,
-            "contacts": int(m.contact_state()["state"].size)}
+    return {"ms_per_step": 1e3 * wall / sub, "substeps": sub, "iterations_per_step": it / sub,
+            "state_changes_per_step": (m.stats["state_changes"] - st["state_changes"]) / sub}
+
+
+def time_steps(polys, fixed, steps: int, settle_s: float, dt: float = 1e-3) -> dict:
+    """ms per step while the pile settles (first steps, contacts rattling) and once at rest."""
+    m = model(polys, fixed, friction=0.6, dt_max=dt)
+    m.advance(5 * dt)  # numba compile, first contacts
+    first = _window(m, steps, dt)
+    m.advance(max(settle_s - m.t, 0.0))
+    rest = _window(m, steps, dt)
+    return {"blocks": int(sum(not f for f in fixed)), "dt_s": dt,
+            "contacts": int(m.contact_state()["state"].size),
+            "settling": first, "settled_after_s": settle_s, "at_rest": rest}
 
 
 def paper_scene(duration: float, shape: str) -> dict:
@@ -111,23 +122,29 @@ def main() -> None:
         print(f"paper scene ({shape:8s}): {r['wall_per_simulated_s']:.3f} s wall per simulated "
               f"s at dt = {r['dt_s']:g} s ({r['wall_for_30s_s']:.1f} s for 30 s)", flush=True)
     for n in (10, 100, 211, 1000, 1621):
-        steps = 200 if n <= 211 else (40 if n <= 1000 else 20)
+        steps = 200 if n <= 211 else (50 if n <= 1000 else 30)
+        settle = 2.0 if not args.quick else 0.3
         if args.quick:
             steps = max(10, steps // 4)
-        r = time_steps(*brick_wall(n), steps=steps)
+        r = time_steps(*brick_wall(n), steps=steps, settle_s=settle)
         out["brick_wall"].append(r)
-        print(f"brick wall N = {n:5d}: {r['ms_per_step']:8.3f} ms/step "
-              f"({r['contacts']} contacts, {r['iterations_per_step']:.2f} open-close it/step)",
-              flush=True)
+        a, b = r["settling"], r["at_rest"]
+        print(f"brick wall N = {r['blocks']:5d}: settling {a['ms_per_step']:8.3f} ms/step "
+              f"({a['iterations_per_step']:.2f} it/step); after {settle:g} s "
+              f"{b['ms_per_step']:8.3f} ms/step ({b['iterations_per_step']:.2f} it/step, "
+              f"{r['contacts']} contacts)", flush=True)
     for n in (10, 100, 1000):
-        steps = 200 if n <= 100 else 40
+        steps = 200 if n <= 100 else 50
+        settle = 2.0 if not args.quick else 0.3
         if args.quick:
             steps = max(10, steps // 4)
-        r = time_steps(*loose_pile(n), steps=steps)
+        r = time_steps(*loose_pile(n), steps=steps, settle_s=settle)
         out["loose_pile"].append(r)
-        print(f"loose pile N = {n:5d}: {r['ms_per_step']:8.3f} ms/step "
-              f"({r['contacts']} contacts, {r['iterations_per_step']:.2f} open-close it/step)",
-              flush=True)
+        a, b = r["settling"], r["at_rest"]
+        print(f"loose pile N = {r['blocks']:5d}: falling {a['ms_per_step']:8.3f} ms/step "
+              f"({a['iterations_per_step']:.2f} it/step); after {settle:g} s "
+              f"{b['ms_per_step']:8.3f} ms/step ({b['iterations_per_step']:.2f} it/step, "
+              f"{r['contacts']} contacts)", flush=True)
     out["ntdda_reference_ms_per_step"] = {"19": 0.061, "211": 2.7, "821": 45.0, "1621": 189.0}
     path = ROOT / "bench/results/dda_steps.json"
     path.parent.mkdir(parents=True, exist_ok=True)
