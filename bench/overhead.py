@@ -12,6 +12,7 @@ Two measures, both printed:
   writer process), but carries the run-to-run noise of the units' own cost.
 
 Usage: .venv/bin/python bench/overhead.py [--duration S] [--toy] [--inprocess-log]
+(default: the whole 30 s paper run, serial one-way, about a minute)
 Writes bench/results/overhead.json. Never fails on time."""
 
 from __future__ import annotations
@@ -94,14 +95,16 @@ def bare_loop(scene, toy: bool) -> tuple[float, float, int]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=2.0, help="simulated seconds (default 2)")
+    ap.add_argument("--duration", type=float, default=None,
+                    help="simulated seconds (default: the scenario's, 30 s)")
     ap.add_argument("--toy", action="store_true", help="toy units (orchestrator.testing)")
     ap.add_argument("--inprocess-log", action="store_true",
                     help="encode and write the MCAP in the orchestrator's process")
     ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "overhead.json"))
     args = ap.parse_args()
-    overrides = [f"coupling.duration_s={args.duration}", 'coupling.scheme="serial"',
-                 'fluid.model="sgn"']
+    overrides = ['coupling.scheme="serial"', 'fluid.model="sgn"']
+    if args.duration is not None:
+        overrides.append(f"coupling.duration_s={args.duration}")
     scene = load_scene(ROOT / "scenarios" / "paper-caisson.toml", overrides)
     cs = scene.scenario.coupling
 

@@ -65,6 +65,7 @@ def test_writer_finishes_the_file_when_the_orchestrator_vanishes(tmp_path) -> No
     w.send(("scene", scene_message(keep.info)))
     for rec in keep.recs[:3]:
         w.send(("window", pack_record(rec)))
+    w.flush()  # what the orchestrator had handed over before it died (batched, <= 0.25 s)
     w.proc.stdin.close()  # as if the orchestrator died: no "finish" frame
     assert w.proc.wait(30) == 0
     counts = check_run_log(path)

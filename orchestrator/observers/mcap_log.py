@@ -7,8 +7,11 @@ written only once it is accepted, so the file holds exactly the completed window
 
 By default the encoding and writing run in a child process (`mcap_writer`), fed with pickled
 window records through a pipe: the orchestrator's cost per window is a pickle and a pipe
-write, and JSON encoding and zstd run on the other core. The child ignores Ctrl-C and, should
-the orchestrator die without calling `finish()`, finishes the file on its own at end of input.
+write, and JSON encoding and zstd run on the other core. Frames are handed over in batches
+(64 KiB or 0.25 s) without ever waiting for the writer during the run; `finish()` hands over
+the rest and waits. The child ignores Ctrl-C and, should the orchestrator be killed outright
+without calling `finish()`, finishes the file on its own at end of input (then holding the
+windows handed over, all but the last 0.25 s at most).
 """
 
 from __future__ import annotations

@@ -8,11 +8,14 @@ from __future__ import annotations
 
 import os
 import pickle
+import select
 import signal
 import struct
 import subprocess
 import sys
 import tempfile
+import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +23,8 @@ import numpy as np
 from orchestrator.record import WindowRecord
 
 HEADER = struct.Struct("<Q")
+BATCH_BYTES = 64 * 1024
+BATCH_S = 0.25
 _WALL = ("fluid", "dda", "save_restore", "orchestrator")
 _CONTACT = (("points", "<f8"), ("blocks", "<i8"), ("normal_force", "<f8"),
             ("shear_force", "<f8"), ("state", "<i8"))
@@ -68,6 +73,10 @@ class WriterProcess:
         )
         assert self.proc.stdin is not None
         self._fd = self.proc.stdin.fileno()
+        os.set_blocking(self._fd, False)
+        self._queue: deque[bytes] = deque()
+        self._queued = 0
+        self._last = time.monotonic()
         self._ready = False
         try:  # a deep pipe absorbs the writer's hiccups (Linux: up to pipe-max-size, 1 MiB)
             import fcntl
@@ -87,12 +96,38 @@ class WriterProcess:
             raise RuntimeError(f"the MCAP writer process did not start: {self._stderr()}")
         self._ready = True
 
+    def flush(self) -> None:
+        """Hand every queued frame to the writer now (waits for room in the pipe)."""
+        self._flush(block=True)
+
     def send(self, frame: tuple) -> None:
+        """Queue a frame; hand the queue to the pipe once it holds BATCH_BYTES or every
+        BATCH_S, without waiting: should the writer fall behind (a busy machine), frames wait
+        here in memory, not the run. Batching wakes the writer ten times less often."""
         data = pickle.dumps(frame, protocol=5)
-        buf = memoryview(HEADER.pack(len(data)) + data)
+        self._queue.append(HEADER.pack(len(data)) + data)
+        self._queued += len(data) + HEADER.size
+        now = time.monotonic()
+        if self._queued >= BATCH_BYTES or now - self._last >= BATCH_S:
+            self._last = now
+            self._flush(block=False)
+
+    def _flush(self, block: bool) -> None:
+        q = self._queue
         try:
-            while buf:
-                buf = buf[os.write(self._fd, buf):]
+            while q:
+                try:
+                    n = os.write(self._fd, q[0])
+                except BlockingIOError:
+                    if not block:
+                        return
+                    select.select([], [self._fd], [], 1.0)
+                    continue
+                self._queued -= n
+                if n == len(q[0]):
+                    q.popleft()
+                else:
+                    q[0] = q[0][n:]
         except BrokenPipeError:
             raise RuntimeError(f"the MCAP writer process died: {self._stderr()}") from None
 
@@ -107,6 +142,7 @@ class WriterProcess:
     def finish(self, status: dict, timeout: float = 300.0) -> None:
         try:
             self.send(("finish", status))
+            self._flush(block=True)
         finally:
             assert self.proc.stdin is not None
             try:
@@ -131,6 +167,10 @@ def _read_exact(f, n: int) -> bytes | None:
 
 def main(argv: list[str]) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        os.nice(5)  # background work: let the solvers have the CPU first
+    except OSError:
+        pass
     from orchestrator.observers.mcap_log import McapEncoder
 
     path, every = Path(argv[0]), int(argv[1])
