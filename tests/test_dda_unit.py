@@ -68,7 +68,7 @@ def test_eq23_vertex_forces_carry_force_and_moment():
     # the solver's flat form gives the same vertex forces
     voff = np.concatenate([[0], np.cumsum([len(v) for v in verts])])
     flat = ProbeLoad(sc.probes, voff).vertex_forces(np.vstack(verts), p)
-    assert np.array_equal(flat, np.vstack(vf))
+    assert np.abs(flat - np.vstack(vf)).max() <= 1e-12 * np.abs(f).sum()
     for bi in np.unique(sc.probes.block):
         sel = sc.probes.block == bi
         total = f[sel].sum(axis=0)
@@ -157,3 +157,36 @@ def test_cli_settles_paper_scene(capsys):
     out = capsys.readouterr().out
     assert "caisson" in out and "unit6" in out
     assert main(["dda", "scenarios/paper-caisson.toml", "--duration", "-1"]) == 2
+
+
+def test_block_sparse_solver_matches_direct():
+    """The block-sparse BiCGSTAB path (large N) and the dense LU solve the same Eq. 20 system
+    as a sparse LU, to 1e-9 relative, with friction (non-symmetric) terms present."""
+    import services.dda.assembly as asm
+    from services.dda.testing import model
+
+    bricks = [box(c + 0.5 * (r % 2), 0.5 * r, c + 1 + 0.5 * (r % 2), 0.5 * (r + 1))
+              for r in range(5) for c in range(6)]
+    m = model([box(-2, -1, 9, 0), *bricks], [True] + [False] * 30, friction=0.4, dt_max=1e-3)
+    seen = []
+    orig = asm.solve
+
+    def spy(*args, **kw):
+        seen.append(args)
+        return orig(*args, **kw)
+
+    asm.solve = spy
+    try:
+        m.advance(0.05)
+    finally:
+        asm.solve = orig
+    assert 6 * 30 > asm.DENSE_LIMIT
+    # a system with sliding (non-symmetric) contacts if the settling produced one
+    with_friction = [a for a in seen if np.any(a[5] != 0.0)]
+    args = with_friction[-1] if with_friction else seen[-1]
+    ref = asm.solve_direct(*args)
+    it = asm._iterative(*args, x0=None)
+    dense = np.linalg.solve(asm.assemble_dense(*args[:-1]), args[-1].reshape(-1))
+    scale = np.abs(ref).max()
+    assert np.abs(it - ref).max() <= 1e-9 * scale
+    assert np.abs(dense.reshape(-1, 6) - ref).max() <= 1e-9 * scale

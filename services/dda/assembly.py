@@ -13,7 +13,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import LinearOperator, bicgstab, spsolve
+from scipy.sparse.linalg import spsolve
 
 DENSE_LIMIT = 96  # unknowns up to which a dense LU beats the sparse solver
 ITER_RTOL = 1e-12  # relative residual of the iterative solve
@@ -206,10 +206,93 @@ def assemble_bsr(kd, gn, gs, ann, ass, asn, bv, be, midx):
             data[q] += kd[-1 - s]
         else:
             c = s // 4
-            data[q] += _contact_block(gn, gs, ann, ass, asn, c, (s // 2) % 2, s % 2)
+            sa = 6 * ((s // 2) % 2)
+            sb = 6 * (s % 2)
+            an, aS, aF = ann[c], ass[c], asn[c]
+            for r in range(6):
+                nr = an * gn[c, sa + r]
+                sr = gs[c, sa + r]
+                for u in range(6):
+                    data[q, r, u] += nr * gn[c, sb + u] + sr * (aS * gs[c, sb + u]
+                                                                 + aF * gn[c, sb + u])
     for r in range(nm):
         indptr[r + 1] += indptr[r]
     return data, indices, indptr, diag
+
+
+@nb.njit(cache=True)
+def _bsr_mv(data, indices, indptr, x, out):
+    nm = indptr.shape[0] - 1
+    for r in range(nm):
+        for a in range(6):
+            out[r, a] = 0.0
+        for q in range(indptr[r], indptr[r + 1]):
+            j = indices[q]
+            for a in range(6):
+                acc = 0.0
+                for b in range(6):
+                    acc += data[q, a, b] * x[j, b]
+                out[r, a] += acc
+
+
+@nb.njit(cache=True)
+def _block_apply(inv, v, out):
+    for r in range(inv.shape[0]):
+        for a in range(6):
+            acc = 0.0
+            for b in range(6):
+                acc += inv[r, a, b] * v[r, b]
+            out[r, a] = acc
+
+
+@nb.njit(cache=True)
+def bicgstab_bsr(data, indices, indptr, diag, b, x0, rtol, maxiter):
+    """BiCGSTAB (van der Vorst 1992) on a BSR matrix with a block-Jacobi preconditioner.
+    Returns (x, converged)."""
+    nm = b.shape[0]
+    inv = np.empty((nm, 6, 6))
+    for r in range(nm):
+        inv[r] = np.linalg.inv(data[diag[r]])
+    x = x0.copy()
+    r = np.empty_like(b)
+    _bsr_mv(data, indices, indptr, x, r)
+    r = b - r
+    bnorm = np.sqrt(np.sum(b * b))
+    if bnorm == 0.0:
+        return np.zeros_like(b), True
+    if np.sqrt(np.sum(r * r)) <= rtol * bnorm:
+        return x, True
+    rhat = r.copy()
+    p = np.zeros_like(b)
+    v = np.zeros_like(b)
+    ph = np.empty_like(b)
+    sh = np.empty_like(b)
+    t = np.empty_like(b)
+    rho = 1.0
+    alpha = 1.0
+    omega = 1.0
+    for _it in range(maxiter):
+        rho_new = np.sum(rhat * r)
+        if rho_new == 0.0 or omega == 0.0:
+            return x, False
+        beta = (rho_new / rho) * (alpha / omega)
+        p = r + beta * (p - omega * v)
+        _block_apply(inv, p, ph)
+        _bsr_mv(data, indices, indptr, ph, v)
+        alpha = rho_new / np.sum(rhat * v)
+        s = r - alpha * v
+        if np.sqrt(np.sum(s * s)) <= rtol * bnorm:
+            return x + alpha * ph, True
+        _block_apply(inv, s, sh)
+        _bsr_mv(data, indices, indptr, sh, t)
+        tt = np.sum(t * t)
+        omega = np.sum(t * s) / tt if tt > 0.0 else 0.0
+        x = x + alpha * ph + omega * sh
+        r = s - omega * t
+        if np.sqrt(np.sum(r * r)) <= rtol * bnorm:
+            return x, True
+        rho = rho_new
+    return x, False
 
 
 def _iterative(kd, gn, gs, ann, ass, asn, bv, be, midx, rhs, x0):
@@ -217,21 +300,14 @@ def _iterative(kd, gn, gs, ann, ass, asn, bv, be, midx, rhs, x0):
     inertia term 2M/dt^2 makes Eq. 18 strongly block-diagonal, so it converges in a few
     iterations. Falls back to a sparse LU when it does not."""
     nm = kd.shape[0]
-    n = 6 * nm
     data, indices, indptr, diag = assemble_bsr(kd, gn, gs, ann, ass, asn, bv, be, midx)
-    a = sp.bsr_matrix((data, indices, indptr), shape=(n, n))
-    inv = np.linalg.inv(data[diag])
-
-    def prec(v):
-        return np.einsum("bij,bj->bi", inv, v.reshape(nm, 6)).reshape(-1)
-
-    b = rhs.reshape(-1)
-    x, info = bicgstab(a, b, x0=None if x0 is None else x0.reshape(-1),
-                       M=LinearOperator((n, n), prec), rtol=ITER_RTOL, atol=0.0,
-                       maxiter=500)
-    if info != 0:
-        x = spsolve(a.tocsc(), b, permc_spec="MMD_AT_PLUS_A")
-    return x.reshape(nm, 6)
+    x0 = np.zeros((nm, 6)) if x0 is None else np.ascontiguousarray(x0)
+    x, ok = bicgstab_bsr(data, indices, indptr, diag, np.ascontiguousarray(rhs), x0,
+                         ITER_RTOL, 500)
+    if not ok:
+        a = sp.bsr_matrix((data, indices, indptr), shape=(6 * nm, 6 * nm)).tocsc()
+        x = spsolve(a, rhs.reshape(-1), permc_spec="MMD_AT_PLUS_A").reshape(nm, 6)
+    return x
 
 
 def solve(kd, gn, gs, ann, ass, asn, bv, be, midx, rhs, x0=None) -> np.ndarray:

@@ -60,3 +60,76 @@ def mass_matrices(mom: np.ndarray, rho: np.ndarray) -> np.ndarray:
             for j in range(6):
                 m[i, j] *= rho[b]
     return out
+
+
+@nb.njit(cache=True)
+def block_system(verts, voff, mom, rho, emat, stress, vel, vloads, accel, mov, h):
+    """Diagonal blocks and right-hand side of Eq. 18 for the movable blocks:
+    kd = K + 2M/h^2 (K = S0 E on the strains), rhs = F + 2M/h v with F the body force
+    (rho S0 g), the initial-stress term -S0 sigma0 (Eq. 15) and the point loads T^T f."""
+    nm = mov.shape[0]
+    mass = mass_matrices(mom, rho)
+    kd = np.empty((nm, 6, 6))
+    rhs = np.zeros((nm, 6))
+    g = np.empty(6)
+    c2 = 2.0 / (h * h)
+    c1 = 2.0 / h
+    for k in range(nm):
+        b = mov[k]
+        s0 = mom[b, 0]
+        x0, y0 = mom[b, 1], mom[b, 2]
+        for i in range(6):
+            for j in range(6):
+                kd[k, i, j] = c2 * mass[b, i, j]
+        for i in range(3):
+            for j in range(3):
+                kd[k, 3 + i, 3 + j] += s0 * emat[b, i, j]
+        f = rhs[k]
+        f[0] += rho[b] * s0 * accel[0]
+        f[1] += rho[b] * s0 * accel[1]
+        for i in range(3):
+            f[3 + i] -= s0 * stress[b, i]
+        for v in range(voff[b], voff[b + 1]):
+            fx, fy = vloads[v, 0], vloads[v, 1]
+            if fx != 0.0 or fy != 0.0:
+                t_transpose_vec(verts[v, 0], verts[v, 1], x0, y0, fx, fy, g)
+                for i in range(6):
+                    f[i] += g[i]
+        for i in range(6):
+            acc = 0.0
+            for j in range(6):
+                acc += mass[b, i, j] * vel[b, j]
+            f[i] += c1 * acc
+    return kd, rhs
+
+
+@nb.njit(cache=True)
+def vertex_displacements(verts, voff, mom, dfull, mov):
+    """Largest |T D| over the vertices of the movable blocks (Shi's step-size check)."""
+    umax = 0.0
+    for k in range(mov.shape[0]):
+        b = mov[k]
+        d = dfull[b]
+        for v in range(voff[b], voff[b + 1]):
+            x = verts[v, 0] - mom[b, 1]
+            y = verts[v, 1] - mom[b, 2]
+            u = d[0] - y * d[2] + x * d[3] + 0.5 * y * d[5]
+            w = d[1] + x * d[2] + y * d[4] + 0.5 * x * d[5]
+            umax = max(umax, np.sqrt(u * u + w * w))
+    return umax
+
+
+@nb.njit(cache=True)
+def move_vertices(verts, voff, mom, dfull, mov):
+    """New vertex positions: exact rigid rotation by r0 about the centroid plus the linear
+    strain part and the translation of Eq. 10 (avoids the growth of linearised rotation)."""
+    for k in range(mov.shape[0]):
+        b = mov[k]
+        d = dfull[b]
+        c, s = np.cos(d[2]), np.sin(d[2])
+        x0, y0 = mom[b, 1], mom[b, 2]
+        for v in range(voff[b], voff[b + 1]):
+            x = verts[v, 0] - x0
+            y = verts[v, 1] - y0
+            verts[v, 0] = x0 + d[0] + c * x - s * y + d[3] * x + 0.5 * d[5] * y
+            verts[v, 1] = y0 + d[1] + s * x + c * y + d[4] * y + 0.5 * d[5] * x

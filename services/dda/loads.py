@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numba as nb
 import numpy as np
 
 from services.scene.model import Probes
@@ -76,17 +77,26 @@ class ProbeLoad:
 
     def vertex_forces(self, verts: np.ndarray, pressure: np.ndarray) -> np.ndarray:
         """(n_vertices_total, 2) vertex forces on the current geometry."""
-        out = np.zeros((self.n_vertices, 2))
-        if self.t.size == 0:
-            return out
-        d = verts[self.i1] - verts[self.i0]
-        n = np.column_stack([d[:, 1], -d[:, 0]])
-        n /= np.linalg.norm(n, axis=1, keepdims=True)
-        f = -(np.asarray(pressure, float) * self.length)[:, None] * n
-        t = self.t[:, None]
-        np.add.at(out, self.i0, (1.0 - t) * f)
-        np.add.at(out, self.i1, t * f)
-        return out
+        return _vertex_forces(verts, self.i0, self.i1, self.t, self.length,
+                              np.ascontiguousarray(pressure, dtype=float), self.n_vertices)
+
+
+@nb.njit(cache=True)
+def _vertex_forces(verts, i0, i1, t, length, pressure, n_vertices):
+    out = np.zeros((n_vertices, 2))
+    for k in range(t.shape[0]):
+        a, b = i0[k], i1[k]
+        dx = verts[b, 0] - verts[a, 0]
+        dy = verts[b, 1] - verts[a, 1]
+        ln = np.sqrt(dx * dx + dy * dy)
+        f = pressure[k] * length[k]
+        fx = -f * dy / ln
+        fy = f * dx / ln
+        out[a, 0] += (1.0 - t[k]) * fx
+        out[a, 1] += (1.0 - t[k]) * fy
+        out[b, 0] += t[k] * fx
+        out[b, 1] += t[k] * fy
+    return out
 
 
 def hydrostatic_pressure(points: np.ndarray, still_level: float, density: float,

@@ -20,10 +20,16 @@ import math
 import pickle
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from services.dda import assembly
-from services.dda.blocks import elastic_matrix, mass_matrices
+from services.dda.blocks import (
+    block_system,
+    elastic_matrix,
+    move_vertices,
+    vertex_displacements,
+)
 from services.dda.contact import (
     C_BE,
     C_BV,
@@ -66,6 +72,61 @@ class Params:
     growth: float = 1.25
     velocity_ratio: float = 1.0
     plane: str = "strain"
+
+
+@nb.njit(cache=True)
+def contact_gaps(gn, gs, d0, dm, bv, be, midx):
+    """Normal gap d = d0 + gn . D and shear increment gs . D of every contact after a solve."""
+    m = bv.shape[0]
+    d = d0.copy()
+    dsi = np.zeros(m)
+    for c in range(m):
+        for side in range(2):
+            b = midx[bv[c]] if side == 0 else midx[be[c]]
+            if b < 0:
+                continue
+            for r in range(6):
+                d[c] += gn[c, 6 * side + r] * dm[b, r]
+                dsi[c] += gs[c, 6 * side + r] * dm[b, r]
+    return d, dsi
+
+
+@nb.njit(cache=True)
+def judge_contacts(state, sgn, bond, d, dsi, ds0, ell, kn, ks, mu, coh, ten, eps):
+    """One open-close judgement (Shi 1992): open -> locked when the vertex penetrates by more
+    than eps; closed -> open when the normal spring pulls beyond the tension cut-off
+    (sigma_t l for a bonded contact, else 0); locked -> sliding when the shear spring force
+    exceeds Mohr-Coulomb mu N + c l (plus a hysteresis ks eps); sliding -> locked when the
+    spring-slider stretch falls below the capacity (the slip would reverse). Bonds broken in
+    tension or shear are cleared in `bond` (in place). Returns (state, sgn, n_changed)."""
+    m = state.shape[0]
+    new = state.copy()
+    nsgn = sgn.copy()
+    changed = 0
+    for c in range(m):
+        st = state[c]
+        if st == OPEN:
+            if d[c] < -eps:
+                new[c] = LOCK
+        else:
+            tcap = ten * ell[c] if bond[c] else 0.0
+            if d[c] > tcap / kn:
+                new[c] = OPEN
+                bond[c] = False
+            else:
+                normal = max(-kn * d[c], 0.0)
+                cap = mu * normal + (coh * ell[c] if bond[c] else 0.0)
+                tot = ds0[c] + dsi[c]
+                if st == LOCK:
+                    if abs(ks * tot) > cap + ks * eps:
+                        new[c] = SLIDE
+                        nsgn[c] = 1 if tot > 0.0 else -1
+                        bond[c] = False
+                elif sgn[c] * ks * tot < cap:
+                    new[c] = LOCK
+        if new[c] != st or nsgn[c] != sgn[c]:
+            changed += 1
+    return new, nsgn, changed
 
 
 class StepFailed(RuntimeError):
@@ -161,26 +222,12 @@ class DdaModel:
     # ---------------------------------------------------------------- one sub-step
     def _block_terms(self, h: float):
         mom = all_moments(self.verts, self.voff)
-        area = mom[:, 0]
-        cen = np.ascontiguousarray(mom[:, 1:3])
-        mass = mass_matrices(mom, self.rho)
-        f = np.zeros((self.nb, 6))
-        f[:, 0:2] = (self.rho * area)[:, None] * self.body_accel[None, :]
-        f[:, 3:6] -= area[:, None] * self.stress
         vl = self.vertex_loads
         if self.load_fn is not None:
             vl = vl + self.load_fn(self.verts)
-        if np.any(vl):
-            x = self.verts[:, 0] - cen[self.vblock, 0]
-            y = self.verts[:, 1] - cen[self.vblock, 1]
-            fx, fy = vl[:, 0], vl[:, 1]
-            g = np.column_stack([fx, fy, -y * fx + x * fy, x * fx, y * fy, 0.5 * (y * fx + x * fy)])
-            np.add.at(f, self.vblock, g)
-        mv = self.mov
-        kd = mass[mv] * (2.0 / (h * h))
-        kd[:, 3:6, 3:6] += area[mv, None, None] * self.emat[mv]
-        rhs = f[mv] + (2.0 / h) * np.einsum("bij,bj->bi", mass[mv], self.vel[mv])
-        return cen, kd, rhs
+        kd, rhs = block_system(self.verts, self.voff, mom, self.rho, self.emat, self.stress,
+                               self.vel, vl, self.body_accel, self.mov, h)
+        return mom, kd, rhs
 
     def _attempt(self, h, cen, kd, rhs0, fo, io, gn, gs, state0, ds0, sgn0, bond0):
         """Open-close iteration at step size h. Returns (ok, D, state, sgn, bond, d, dsi)."""
@@ -206,55 +253,17 @@ class DdaModel:
             asn = np.where(state == SLIDE, -sgn * mu * kn, 0.0)
             rhs = rhs0.copy()
             assembly.contact_rhs(gn, gs, ann, ass, asn, d0, ds0, bv, be, self.midx, rhs)
-            dm = assembly.solve(kd, gn, gs, ann, ass, asn, bv, be, self.midx, rhs,
-                                x0=dm if _it else None)
-            dfull = np.zeros((self.nb, 6))
-            dfull[self.mov] = dm
-            dd = np.concatenate([dfull[bv], dfull[be]], axis=1)
-            d = d0 + np.einsum("ij,ij->i", gn, dd)
-            dsi = np.einsum("ij,ij->i", gs, dd)
-            new = state.copy()
-            nsgn = sgn.copy()
-            normal = -kn * d
-            tcap = np.where(bond, p.tensile * ell, 0.0)
-            # open -> locked
-            new[(~closed) & (d < -eps)] = LOCK
-            # closed -> open beyond the tension cut-off (a broken bond never heals)
-            opening = closed & (d > tcap / kn)
-            new[opening] = OPEN
-            bond &= ~opening
-            # locked -> sliding beyond Mohr-Coulomb
-            lk = closed & ~opening & (state == LOCK)
-            shear = ks * (ds0 + dsi)
-            cap = mu * np.maximum(normal, 0.0) + np.where(bond, p.cohesion * ell, 0.0)
-            slip = lk & (np.abs(shear) > cap + ks * eps)  # hysteresis band ks eps
-            new[slip] = SLIDE
-            nsgn[slip] = np.sign(ds0 + dsi)[slip].astype(np.int8)
-            bond &= ~slip
-            # sliding -> locked when the slip would reverse: the shear stretch of a
-            # spring-slider (elastic part ds0 + dsi) falls below the capacity. This is the
-            # exact complement of the lock -> slide test, so one contact cannot cycle.
-            sl = closed & ~opening & (state == SLIDE)
-            stick = sl & (sgn * ks * (ds0 + dsi) < cap)
-            new[stick] = LOCK
-            changed = np.count_nonzero((new != state) | (nsgn != sgn))
+            # initial guess of the iterative solver: the last iterate, or D = h v
+            guess = dm if _it else h * self.vel[self.mov]
+            dm = assembly.solve(kd, gn, gs, ann, ass, asn, bv, be, self.midx, rhs, x0=guess)
+            d, dsi = contact_gaps(gn, gs, d0, dm, bv, be, self.midx)
+            new, nsgn, changed = judge_contacts(state, sgn, bond, d, dsi, ds0, ell, kn, ks, mu,
+                                                p.cohesion, p.tensile, eps)
             self.stats["state_changes"] += int(changed)
             if changed == 0:
                 return True, dm, state, sgn, bond, d, dsi
             state, sgn = new, nsgn
         return False, dm, state, sgn, bond, d, dsi
-
-    def _max_vertex_displacement(self, dm: np.ndarray, cen: np.ndarray) -> float:
-        if dm.size == 0:
-            return 0.0
-        dfull = np.zeros((self.nb, 6))
-        dfull[self.mov] = dm
-        dv = dfull[self.vblock]
-        x = self.verts[:, 0] - cen[self.vblock, 0]
-        y = self.verts[:, 1] - cen[self.vblock, 1]
-        u = dv[:, 0] - y * dv[:, 2] + x * dv[:, 3] + 0.5 * y * dv[:, 5]
-        v = dv[:, 1] + x * dv[:, 2] + y * dv[:, 4] + 0.5 * x * dv[:, 5]
-        return float(np.sqrt(u * u + v * v).max())
 
     def substep(self, h: float) -> float:
         """Advance by at most h (less if the step is cut); returns the step size taken."""
@@ -264,13 +273,16 @@ class DdaModel:
         edge_xy = self.verts[io[:, C_EDG]]
         oc_cuts = 0
         while True:
-            cen, kd, rhs0 = self._block_terms(h)
+            mom, kd, rhs0 = self._block_terms(h)
+            cen = np.ascontiguousarray(mom[:, 1:3])
             gn, gs = assembly.contact_vectors(
                 fo[:, C_T], fo[:, C_L], fo[:, C_NX], fo[:, C_NY], fo[:, C_PX], fo[:, C_PY],
                 io[:, C_BV], io[:, C_BE], cen, edge_xy[:, 0].copy(), edge_xy[:, 1].copy())
             ok, dm, state, sgn, bond, d, dsi = self._attempt(
                 h, cen, kd, rhs0, fo, io, gn, gs, state0, ds0, sgn0, bond0)
-            umax = self._max_vertex_displacement(dm, cen)
+            dfull = np.zeros((self.nb, 6))
+            dfull[self.mov] = dm
+            umax = vertex_displacements(self.verts, self.voff, mom, dfull, self.mov)
             allowed = p.max_disp_ratio * self.size
             if ok and umax <= allowed:
                 break
@@ -292,54 +304,32 @@ class DdaModel:
                 h_new = h * max(0.1, min(0.5, 0.9 * allowed / umax))
             h = max(h_new, p.dt_min)
             self.h = h
-        self._accept(h, cen, dm, fo, io, key, state, sgn, bond, d, dsi, ds0)
+        self._accept(h, mom, dfull, dm, fo, io, key, state, sgn, bond, d, dsi, ds0)
         return h
 
-    def _accept(self, h, cen, dm, fo, io, key, state, sgn, bond, d, dsi, ds0) -> None:
+    def _accept(self, h, mom, dfull, dm, fo, io, key, state, sgn, bond, d, dsi, ds0) -> None:
         p = self.p
         mv = self.mov
-        dfull = np.zeros((self.nb, 6))
-        dfull[mv] = dm
         self.vel[mv] = p.velocity_ratio * (2.0 * dm / h - self.vel[mv])
-        # Vertices: exact rigid rotation about the centroid, strains linear (Eq. 10).
-        dv = dfull[self.vblock]
-        x = self.verts[:, 0] - cen[self.vblock, 0]
-        y = self.verts[:, 1] - cen[self.vblock, 1]
-        c, s = np.cos(dv[:, 2]), np.sin(dv[:, 2])
-        nx = cen[self.vblock, 0] + dv[:, 0] + c * x - s * y + dv[:, 3] * x + 0.5 * dv[:, 5] * y
-        ny = cen[self.vblock, 1] + dv[:, 1] + s * x + c * y + dv[:, 4] * y + 0.5 * dv[:, 5] * x
-        sel = self.vmov
-        self.verts[sel, 0] = nx[sel]
-        self.verts[sel, 1] = ny[sel]
+        move_vertices(self.verts, self.voff, mom, dfull, mv)
         self.cen[mv] += dm[:, 0:2]
         self.rot[mv] += dm[:, 2]
         self.stress[mv] += np.einsum("bij,bj->bi", self.emat[mv], dm[:, 3:6])
-        # Contact history for the next sub-step.
+        # Contact history for the next sub-step. Shear reference (edge parameter) such that
+        # (t - tref) L is the elastic shear stretch at the start of the next step: the locked
+        # spring's stretch, or for a sliding contact the stretch that carries mu N.
         keep = state > OPEN
+        ks = p.penalty * p.shear_ratio
+        slide_force = sgn * p.friction * np.maximum(-p.penalty * d, 0.0)
+        stretch = np.where(state == SLIDE, slide_force / ks, ds0 + dsi)
+        length = fo[:, C_L]
         self.hkey = key[keep]
         self.hstate = state[keep]
-        # Shear reference (edge parameter) such that (t - tref) L is the elastic shear
-        # stretch at the start of the next step: the locked spring's stretch, or for a
-        # sliding contact the stretch that carries the friction force mu N.
-        kn = p.penalty
-        ks = kn * p.shear_ratio
-        normal = np.where(state > OPEN, -kn * d, 0.0)
-        slide_force = sgn * p.friction * np.maximum(normal, 0.0)
-        stretch = np.where(state == SLIDE, slide_force / ks, ds0 + dsi)
-        t_new = fo[:, C_T] + dsi / fo[:, C_L]
-        self.htref = (t_new - stretch / fo[:, C_L])[keep]
+        self.htref = (fo[:, C_T] + (dsi - stretch) / length)[keep]
         self.hsgn = sgn[keep]
         self.hbond = bond[keep]
-        shear = np.where(state == LOCK, ks * (ds0 + dsi),
-                         np.where(state == SLIDE, slide_force, 0.0))
-        self.last = {
-            "points": fo[:, [C_PX, C_PY]].copy(),
-            "blocks": io[:, [C_BV, C_BE]].copy(),
-            "normal_force": normal,
-            "shear_force": shear,
-            "state": state.astype(int),
-            "gap": d.copy(),
-        }
+        self.last = {"fo": fo, "io": io, "state": state, "sgn": sgn, "gap": d, "dsi": dsi,
+                     "ds0": ds0}
         self.t += h
         self.stats["substeps"] += 1
 
@@ -370,13 +360,23 @@ class DdaModel:
         return [self.verts[self.voff[b]:self.voff[b + 1]].copy() for b in range(self.nb)]
 
     def contact_state(self) -> dict[str, np.ndarray]:
+        """Contacts of the last sub-step: vertex points, (vertex block, edge block), normal
+        and shear force (N/m; positive normal = compression) and state 0/1/2."""
+        p = self.p
         if not self.last:
             fo, io, _key = self._detect()
             m = fo.shape[0]
             return {"points": fo[:, [C_PX, C_PY]].copy(), "blocks": io[:, [C_BV, C_BE]].copy(),
                     "normal_force": np.zeros(m), "shear_force": np.zeros(m),
                     "state": np.zeros(m, int)}
-        return {k: v.copy() for k, v in self.last.items() if k != "gap"}
+        fo, io, state, d = self.last["fo"], self.last["io"], self.last["state"], self.last["gap"]
+        sgn, dsi, ds0 = self.last["sgn"], self.last["dsi"], self.last["ds0"]
+        normal = np.where(state > OPEN, -p.penalty * d, 0.0)
+        slide = sgn * p.friction * np.maximum(normal, 0.0)
+        shear = np.where(state == LOCK, p.penalty * p.shear_ratio * (ds0 + dsi),
+                         np.where(state == SLIDE, slide, 0.0))
+        return {"points": fo[:, [C_PX, C_PY]].copy(), "blocks": io[:, [C_BV, C_BE]].copy(),
+                "normal_force": normal, "shear_force": shear, "state": state.astype(int)}
 
     _STATE = ("t", "h", "verts", "cen", "rot", "vel", "stress", "hkey", "hstate", "htref",
               "hsgn", "hbond", "body_accel", "vertex_loads", "stats", "last")
