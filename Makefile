@@ -23,7 +23,13 @@ venv: $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/cosim scene $(DEMO_SCENARIO) --plot $(DEMO_OUT)/scene.png
-	@echo "demo: the scene drawing is in $(DEMO_OUT)/scene.png"
+	$(BIN)/cosim run $(DEMO_SCENARIO) --fluid sgn --out $(DEMO_OUT)
+	$(BIN)/cosim report $(DEMO_OUT)/run.mcap --out $(DEMO_OUT)/report
+	@echo
+	@echo "demo: scene drawing   $(DEMO_OUT)/scene.png"
+	@echo "      run log (MCAP)  $(DEMO_OUT)/run.mcap   (cosim inspect $(DEMO_OUT)/run.mcap)"
+	@echo "      summary         $(DEMO_OUT)/summary.json"
+	@echo "      plots           $(DEMO_OUT)/report/*.png"
 
 test: $(STAMP)
 	$(BIN)/ruff check .
