@@ -8,7 +8,10 @@ unstable once the fluid's added mass exceeds the structure's, whatever the windo
 coupled (implicit) iterations converge. The SGN wall's added mass is rho h^2 / sqrt(3) per
 metre (linear SGN, see tests/test_fluid_sgn.py), about 29 t/m for the 7 m of water at the
 wall; the light caisson below is 0.5 m x 13 m of density 800 kg/m3, 5.2 t/m, not buoyant
-enough to float (7 m submerged: 3.6 t/m of displaced water)."""
+enough to float (7 m submerged: 3.6 t/m of displaced water), on a frictionless bed, loaded by
+a 0.3 m solitary wave already reaching the wall (a finite load from the first window: a
+caisson at rest under balanced still-water pressure gives the instability nothing to grow
+from)."""
 
 from __future__ import annotations
 
@@ -28,7 +31,8 @@ WINDOW_TOPICS = ("/fluid/pressure", "/fluid/eta", "/dda/pose", "/dda/contacts", 
                  "/coupling/window")
 LIGHT = ["materials.light.density_kg_m3=800.0", "materials.light.young_modulus_Pa=5e10",
          "materials.light.poisson_ratio=0.3", 'caisson.material="light"', "caisson.width_m=0.5",
-         "contact.friction_coefficient=0.0", 'coupling.mode="two-way"', "coupling.duration_s=0.5"]
+         "contact.friction_coefficient=0.0", 'coupling.mode="two-way"', "coupling.duration_s=0.5",
+         "wave.height_m=0.3", "wave.crest_x_m=190.0"]
 
 
 def _sets(items: list[str]) -> list[str]:
@@ -90,34 +94,51 @@ def test_replay_with_other_probe_layout_is_refused(paper_run, capsys) -> None:
     assert "probe layout differs from the recording" in capsys.readouterr().err
 
 
-def _light(tmp_path, scheme: str, acc: str = "aitken"):
-    out = tmp_path / f"{scheme}-{acc}"
+def _light(out, scheme: str, acc: str = "aitken"):
     code = main(["run", SCEN, "--out", str(out), "--fluid", "sgn", "--no-progress",
                  "--coupling", scheme, *_sets([*LIGHT, f'coupling.acceleration="{acc}"'])])
     run = read_run(out / "run.mcap")
-    ci = run.scene["wall"]["block"]
-    return code, run, np.abs(run.pose[:, ci]).max(axis=0)
+    return code, run, run.pose[:, run.scene["wall"]["block"]]
 
 
-def test_light_caisson_explicit_serial_diverges(tmp_path) -> None:
-    code, run, peak = _light(tmp_path, "serial")
-    ci = run.scene["wall"]["block"]
-    dx = np.abs(run.pose[:, ci, 0])
-    assert run.n_windows >= 20
-    # a perturbation at round-off level grows by orders of magnitude window after window:
-    # the caisson is thrown about by decimetres and tenths of a radian (or a unit gives up)
-    assert dx[-10:].max() > 1e3 * dx[:10].max()
-    assert code != 0 or (peak[0] > 0.05 and peak[2] > 0.01)
+@pytest.fixture(scope="module")
+def light_aitken(tmp_path_factory):
+    return _light(tmp_path_factory.mktemp("light"), "implicit", "aitken")
 
 
-@pytest.mark.parametrize("acc,cap", [("aitken", 10), ("iqn-ils", 10)])
-def test_light_caisson_implicit_converges(tmp_path, acc: str, cap: int) -> None:
-    code, run, peak = _light(tmp_path, "implicit", acc)
+def _converged(code, run, cap: int) -> None:
     assert code == 0
     its = np.array([w["iterations"] for w in run.windows])
     assert all(w["converged"] for w in run.windows)
     assert its.max() <= cap and its.min() >= 2  # it did iterate (two-way), within the bound
-    assert peak[0] < 1e-4 and peak[2] < 1e-4  # the caisson stays put
+    assert max(w["residual_pose"] for w in run.windows) < 1e-6
+
+
+def test_light_caisson_implicit_aitken_converges(light_aitken) -> None:
+    code, run, cais = light_aitken
+    _converged(code, run, 20)  # measured: 9-12 iterations a window
+    # the wave pushes the frictionless wall shoreward (+x), smoothly
+    assert cais[-1, 0] > 0.05
+    assert np.all(np.diff(cais[5:, 0]) > 0)
+
+
+def test_light_caisson_implicit_iqn_ils_converges_to_the_same_motion(tmp_path,
+                                                                     light_aitken) -> None:
+    code, run, cais = _light(tmp_path, "implicit", "iqn-ils")
+    _converged(code, run, 40)  # measured: 6-31 iterations a window (cap 50)
+    ref = light_aitken[2]
+    assert np.abs(cais - ref).max() < 1e-4 * max(1.0, np.abs(ref).max())
+
+
+def test_light_caisson_explicit_serial_diverges(tmp_path, light_aitken) -> None:
+    code, _run, cais = _light(tmp_path, "serial")
+    ref = light_aitken[2]
+    n = min(len(ref), len(cais))
+    # staggered coupling amplifies the added-mass reaction window after window: the caisson is
+    # thrown about far from the converged motion, here seaward, against the wave (or a unit
+    # gives up)
+    assert code != 0 or np.abs(cais[:n] - ref[:n]).max() > 2.0 * np.abs(ref).max()
+    assert code != 0 or cais[:, 0].min() < -0.1
 
 
 def test_nan_from_the_real_fluid_stops_the_run(tmp_path, monkeypatch, capsys) -> None:
