@@ -93,13 +93,13 @@ def run_coupled(
     Raises KeyboardInterrupt after finishing the observers; returns the outcome otherwise."""
     cs = scene.scenario.coupling
     dt = cs.window_s
-    n = window_count(cs.duration_s, dt)
-    alg = algorithm or make_algorithm(cs)
     t_run = time.perf_counter()
     failure: RunFailure | None = None
     units_info: dict[str, dict[str, str]] = {}
     gf = gd = None
     try:
+        n = window_count(cs.duration_s, dt)
+        alg = algorithm or make_algorithm(cs)
         pf = _setup("fluid", fluid, scene)
         units_info["fluid"] = dict(pf.info)
         pd = _setup("dda", dda, scene)

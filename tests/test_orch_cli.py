@@ -157,3 +157,24 @@ def test_progress_bar_quiet_off_terminal_and_shown_on_request(capsys) -> None:
     run_coupled(scene, ToyFluid(), ToySolid(), [shown])
     text = capsys.readouterr().out
     assert "windows/s" in text and "t = 0.20/0.20 s" in text
+
+
+def test_a_scenario_a_unit_refuses_is_a_user_error(toys, tmp_path, capsys) -> None:
+    from services.scene.errors import ScenarioError
+
+    class Refuses(ToyFluid):
+        def setup(self, scene):
+            raise ScenarioError("fluid.model", "this scene needs another model")
+
+    toys["fluid"] = Refuses
+    out = tmp_path / "r"
+    assert main(["run", SCEN, "--out", str(out), *SHORT]) == 2
+    assert "[fluid.model] this scene needs another model" in capsys.readouterr().err
+    assert not (out / "run.mcap").exists()  # no half-made log of a run that never started
+
+
+def test_duration_must_be_whole_windows(toys, tmp_path, capsys) -> None:
+    code = main(["run", SCEN, "--out", str(tmp_path), *SHORT, "--set", "coupling.window_s=0.03"])
+    assert code == 2
+    assert "coupling.window_s" in capsys.readouterr().err
+    assert not (tmp_path / "run.mcap").exists()
