@@ -38,6 +38,7 @@ class ProgressBar:
                                       end=info.n_windows * info.window_s, rate=0.0)
         self._t0 = time.perf_counter()
         self._last = 0.0
+        self._dt = info.window_s
 
     def window(self, rec: WindowRecord) -> None:
         if self._p is None:
@@ -53,6 +54,8 @@ class ProgressBar:
     def finish(self, status: RunStatus) -> None:
         if self._p is None:
             return
-        self._p.update(self._task, completed=status.windows)
+        now = time.perf_counter()
+        self._p.update(self._task, completed=status.windows, sim=status.windows * self._dt,
+                       rate=status.windows / max(now - self._t0, 1e-9))
         self._p.stop()
         self._p = None
