@@ -10,6 +10,8 @@ Two measures, both printed:
   fluid.step and dda.step (no guards, no records, no logging), per window. It also catches
   slow-downs inside the units caused by the orchestrator (cache, CPU shared with the MCAP
   writer process), but carries the run-to-run noise of the units' own cost.
+The CPU time of the MCAP writer process is printed too: it is free when a core is idle and
+is paid by the solvers when every core is busy (the differential figure then shows it).
 
 Usage: .venv/bin/python bench/overhead.py [--duration S] [--toy] [--inprocess-log]
 (default: the whole 30 s paper run, serial one-way, about a minute)
@@ -112,9 +114,14 @@ def main() -> int:
         fluid, dda = units(args.toy)
         win = Windows()
         log = McapLogger(Path(tmp) / "run.mcap", background=not args.inprocess_log)
+        import resource
+
+        ch0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t_all = time.perf_counter()
         out = run_coupled(scene, fluid, dda, [log, win])
         t_all = time.perf_counter() - t_all
+        ch1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        writer_cpu = (ch1.ru_utime + ch1.ru_stime) - (ch0.ru_utime + ch0.ru_stime)
         size = (Path(tmp) / "run.mcap").stat().st_size
     if out.failure is not None:
         print(f"run failed: {out.failure}", file=sys.stderr)
@@ -146,11 +153,13 @@ def main() -> int:
         "bare_loop_steps_per_window_us": bare_steps / bare_n * 1e6,
         "overhead_differential_us_per_window": diff_us,
         "overhead_differential_share": diff_us / per_window_wall_us,
+        "writer_process_cpu_us_per_window": writer_cpu / len(win.orch) * 1e6,
         "run_wall_s": t_all,
         "setup_and_start_s": t_all - loop_wall,
         "aim": {"share": 0.10, "us_per_window": 100.0},
         "machine": {"python": platform.python_version(), "cpu": platform.processor() or
-                    platform.machine(), "cores": __import__("os").cpu_count()},
+                    platform.machine(), "cores": __import__("os").cpu_count(),
+                    "load_average_1min_after": __import__("os").getloadavg()[0]},
     }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(res, indent=2) + "\n")
@@ -164,6 +173,9 @@ def main() -> int:
           f"{100 * res['overhead_accounted_share']:.2f}% of wall time")
     print(f"overhead (vs bare)    {diff_us:10.1f} us/window, "
           f"{100 * res['overhead_differential_share']:.2f}% of wall time")
+    print(f"MCAP writer process   {res['writer_process_cpu_us_per_window']:10.1f} us CPU/window "
+          f"(on the other core when one is free); load average "
+          f"{res['machine']['load_average_1min_after']:.2f}")
     print(f"wrote {args.out}")
     return 0
 

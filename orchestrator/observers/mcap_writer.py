@@ -114,6 +114,10 @@ class WriterProcess:
 
     def _flush(self, block: bool) -> None:
         q = self._queue
+        if len(q) > 1:  # one write (one wake-up of the writer) for the whole batch
+            joined = b"".join(q)
+            q.clear()
+            q.append(joined)
         try:
             while q:
                 try:
