@@ -88,6 +88,23 @@ def test_replay_with_other_friction_gives_other_poses(paper_run) -> None:
     assert np.abs(rep.pose - rec.pose).max() > 1e-6
 
 
+def test_replay_with_another_scenario_file(paper_run, tmp_path) -> None:
+    """--scenario OTHER.toml: the run's resolved scenario with another friction gives the same
+    poses as --set on the recording."""
+    text = (paper_run / "scenario.toml").read_text()
+    assert "friction_coefficient = 0.6" in text
+    other = tmp_path / "other.toml"
+    other.write_text(text.replace("friction_coefficient = 0.6", "friction_coefficient = 0.1"))
+    out = tmp_path / "rep"
+    assert main(["replay", str(paper_run / "run.mcap"), "--scenario", str(other), "--out",
+                 str(out), "--no-progress"]) == 0
+    by_set = paper_run / "replay-mu" / "replay.mcap"
+    if not by_set.exists():
+        assert main(["replay", str(paper_run / "run.mcap"), "--out", str(by_set.parent),
+                     "--no-progress", "--set", "contact.friction_coefficient=0.1"]) == 0
+    assert np.abs(read_run(out / "replay.mcap").pose - read_run(by_set).pose).max() <= 1e-12
+
+
 def test_replay_with_other_probe_layout_is_refused(paper_run, capsys) -> None:
     code = main(["replay", str(paper_run / "run.mcap"), "--set", "probes.spacing_m=0.25"])
     assert code == 2
