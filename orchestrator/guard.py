@@ -51,7 +51,7 @@ class GuardedUnit:
         for name, shape in self.shapes.items():
             if name not in out:
                 raise SignalError(self.name, name, "declared output missing from step()")
-            a = np.asarray(out[name], dtype=float)
+            a = np.array(out[name], dtype=float)  # a copy: a unit may reuse its buffers
             if a.shape != shape:
                 raise SignalError(
                     self.name, name, f"shape {a.shape}, expected {shape} (declared by setup)"
