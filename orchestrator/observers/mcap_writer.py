@@ -65,11 +65,14 @@ class WriterProcess:
 
     def __init__(self, path: Path, blocks_every: int) -> None:
         self._err = tempfile.TemporaryFile()
+        root = str(Path(__file__).resolve().parents[2])  # importable from any directory
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "orchestrator.observers.mcap_writer", str(path),
              str(blocks_every)],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._err,
-            start_new_session=True, bufsize=0,
+            start_new_session=True, bufsize=0, env=env,
         )
         assert self.proc.stdin is not None
         self._fd = self.proc.stdin.fileno()
