@@ -110,7 +110,7 @@ def test_porous_steady_gradient():
     balances the extended Forchheimer resistance A U + B U|U| of Eq. 3-5 (Van Gent 1996)
     within 1 % (the small convective term of the momentum flux is included)."""
     sc = _scene("flat-channel", "fluid.cell_size_m=0.2", "wave.height_m=1e-9",
-                'fluid.outlet="absorb"')
+                'fluid.outlet="absorb"', 'fluid.inlet="generate"', "fluid.inlet_zone_depths=0")
     m = SGNModel(sc)
     a_coef, b_coef, n, ca = 0.55, 2593.0, 0.49, 0.34
     mask = (m.xc > 15) & (m.xc < 45)

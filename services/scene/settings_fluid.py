@@ -19,10 +19,21 @@ class FluidSettings(BaseModel):
         False, description="run a model even where its validity envelope says it is not valid"
     )
     # --- reduced models (analytic, sgn) ---
-    inlet: Literal["generate", "absorb", "wall"] = Field(
-        "generate",
-        description="seaward boundary of the SGN model: generate the incident solitary wave "
-        "(Eq. 24-26) and absorb reflected waves, only absorb, or a reflecting wall",
+    inlet: Literal["extend", "generate", "absorb", "wall"] = Field(
+        "extend",
+        description="seaward boundary of the SGN model: 'extend' the domain seaward of x = 0 so "
+        "the whole wave is in it at t = 0, with an absorbing inlet; 'generate' the incident "
+        "wave (inlet_wave, Eq. 24-26) through the inlet and absorb reflected waves; only "
+        "'absorb'; or a reflecting 'wall'",
+    )
+    inlet_zone_depths: float = Field(
+        1.5, ge=0, le=50.0,
+        description="length of the SGN inlet relaxation zone in still-water depths "
+        "(0: boundary condition only)",
+    )
+    inlet_zone_rate: float = Field(
+        20.0, gt=0, le=1000.0,
+        description="relaxation rate at the inlet, in units of sqrt(g d) / zone length",
     )
     outlet: Literal["wall", "absorb"] = Field(
         "wall", description="shoreward end of the SGN domain when the scene has no caisson"
@@ -44,6 +55,16 @@ class FluidSettings(BaseModel):
     breaking_gamma: float = Field(
         0.6, gt=0, le=5.0,
         description="breaking onset when |d eta/dt| > gamma sqrt(g h) (Kazolea et al. 2014)",
+    )
+    breaking_kappa: float = Field(
+        0.8, gt=0, le=10.0,
+        description="breaking onset when the crest exceeds kappa times the local still depth "
+        "(Tonelli & Petti 2009)",
+    )
+    bed_smoothing_depths: float = Field(
+        0.25, ge=0, le=5.0,
+        description="width (in still-water depths) of the Gaussian smoothing of the bed seen by "
+        "the SGN dispersive terms (the hydrostatic part uses the true bed)",
     )
     limiter: Literal["minmod", "vanalbada", "mc"] = Field(
         "mc", description="slope limiter of the MUSCL reconstruction"

@@ -60,8 +60,21 @@ class SGNModel:
         self.g = scene.water.gravity
         self.rho = scene.water.density
         self.still = scene.water.still_level
+        d = scene.wave.depth
+        w = scene.wave
+        inlet_theory = w.theory if fs.inlet_wave == "scene" else "sgn_exact"
+        init_theory = w.theory if fs.initial_wave == "scene" else "sgn_exact"
+        self.inlet_wave = SolitaryWave(inlet_theory, w.height, w.depth, self.g, w.crest_x)
+        self.init_wave = SolitaryWave(init_theory, w.height, w.depth, self.g, w.crest_x)
         x1 = scene.wall.x if scene.wall is not None else scene.domain[1]
-        self.x0, self.x1 = 0.0, float(x1)
+        x0 = 0.0
+        zone = fs.inlet_zone_depths * d if fs.inlet != "wall" else 0.0
+        if fs.inlet == "extend":
+            # the whole wave in the domain at t = 0 (eta < 2e-4 H beyond 5/k, at most 40 d),
+            # then the absorbing zone
+            ext = min(5.0 / self.init_wave.k, 40.0 * d)
+            x0 = min(0.0, w.crest_x - ext - zone)
+        self.x0, self.x1 = float(x0), float(x1)
         n = max(8, round((self.x1 - self.x0) / fs.cell_size_m))
         self.n = n
         self.dx = (self.x1 - self.x0) / n
@@ -71,7 +84,7 @@ class SGNModel:
         self.dispersive = bool(fs.dispersion)
         self.use_breaking = bool(fs.breaking) and self.dispersive
         self.gamma = fs.breaking_gamma
-        d = scene.wave.depth
+        self.kappa = fs.breaking_kappa
         self.heps = 1e-8 * d
         self.hdisp = 1e-3 * d
         # Bed: the solid ground, with the porous layer's bottom under the layer.
@@ -111,11 +124,14 @@ class SGNModel:
             self.be[n + 2], self.be[n + 3] = b[n - 1], b[n - 2]
         else:
             self.be[n + 2] = self.be[n + 3] = b[n - 1]
-        w = scene.wave
-        inlet_theory = w.theory if fs.inlet_wave == "scene" else "sgn_exact"
-        init_theory = w.theory if fs.initial_wave == "scene" else "sgn_exact"
-        self.inlet_wave = SolitaryWave(inlet_theory, w.height, w.depth, self.g, w.crest_x)
-        self.init_wave = SolitaryWave(init_theory, w.height, w.depth, self.g, w.crest_x)
+        self.bd = self._smoothed(self.be, fs.bed_smoothing_depths * d)
+        # Relaxation zone at the inlet (generating-absorbing): x < x0 + zone_len.
+        self.zone_len = zone
+        self.zone_n = int(np.searchsorted(self.xc, self.x0 + zone)) if zone > 0 else 0
+        if self.zone_n:
+            xi = (self.xc[: self.zone_n] - self.x0) / self.zone_len
+            c0 = math.sqrt(self.g * d)
+            self.zone_sigma = fs.inlet_zone_rate * c0 / self.zone_len * (1.0 - xi) ** 2
         # State.
         self.t = 0.0
         eta = self.init_wave.eta(self.xc)
@@ -140,6 +156,33 @@ class SGNModel:
         self.ca_n = added_mass / porosity
         self.alpha = a / self.rho
         self.beta = b / self.rho
+
+    def _smoothed(self, be: np.ndarray, sigma: float) -> np.ndarray:
+        """Gaussian-smoothed bed (width sigma, m) for the dispersive operator: the SGN terms
+        in b_x and b_xx assume a smooth bed, so kinks (toe of a slope, berm edge) must not
+        put a grid-dependent delta into b_xx. Edges padded by mirroring (walls) or constant."""
+        if sigma <= 0:
+            return be.copy()
+        r = math.ceil(3 * sigma / self.dx)
+        k = np.exp(-0.5 * (np.arange(-r, r + 1) * self.dx / sigma) ** 2)
+        k /= k.sum()
+        core = be[K.NG:-K.NG]
+        left = core[:r][::-1] if self.lk == 0 else np.full(r, core[0])
+        right = core[-r:][::-1] if self.rk == 0 else np.full(r, core[-1])
+        if len(left) < r or len(right) < r:
+            return be.copy()
+        sm = np.convolve(np.concatenate([left, core, right]), k, mode="valid")
+        out = be.copy()
+        out[K.NG:-K.NG] = sm
+        if self.lk == 0:
+            out[1], out[0] = sm[0], sm[1]
+        else:
+            out[0] = out[1] = sm[0]
+        if self.rk == 0:
+            out[-2], out[-1] = sm[-1], sm[-2]
+        else:
+            out[-2] = out[-1] = sm[-1]
+        return out
 
     # ---- boundary data -------------------------------------------------------------------
     def _left(self, t: float) -> tuple[float, float]:
@@ -176,10 +219,12 @@ class SGNModel:
             lh1, lu1 = self._left(t + tau + h_step)
             rw0 = u0 + acc * tau
             rw1 = u0 + acc * (tau + h_step)
-            K.rk2_step(self.h, self.q, self.be, self.dx, h_step, g, self.heps, self.hdisp,
+            K.rk2_step(self.h, self.q, self.be, self.bd, self.dx, h_step, g, self.heps, self.hdisp,
                        self.limiter, self.dispersive, self.breaking, self.lk, lh0, lu0, lh1,
                        lu1, 0.0, 0.0, self.rk, rh, ru, rh, ru, rw0, rw1, acc, self._porf(),
                        self.ca_n, self.alpha, self.beta)
+            if self.zone_n:
+                self._relax(t + tau + h_step, h_step)
             if self.use_breaking:
                 self._update_breaking(h_step)
             tau += h_step
@@ -192,6 +237,25 @@ class SGNModel:
         if not np.all(np.isfinite(self.h)):
             raise FloatingPointError(f"SGN state not finite at t = {self.t:.4f} s")
 
+    def _relax(self, t: float, dt: float) -> None:
+        """Relax h, q towards the target wave in the inlet zone: dU/dt = -sigma(x)(U - U_t),
+        integrated exactly over the sub-step (independent of dt; Jacobsen et al. 2012 use a
+        per-step weight instead). The target is the incident wave ("generate") or still water
+        ("absorb"), so reflected waves entering the zone are damped."""
+        k = self.zone_n
+        x = self.xc[:k]
+        depth = np.maximum(self.still - self.b[:k], 0.0)
+        if self.generate and self.inflow is None:
+            eta = self.inlet_wave.eta(x, t)
+            u = self.inlet_wave.u_mean(x, t)
+        else:
+            eta = np.zeros(k)
+            u = np.zeros(k)
+        ht = np.maximum(depth + eta, 0.0)
+        w = np.exp(-self.zone_sigma * dt)
+        self.h[:k] = ht + (self.h[:k] - ht) * w
+        self.q[:k] = ht * u + (self.q[:k] - ht * u) * w
+
     def _porf(self) -> np.ndarray:
         """Fraction of the water column inside the porous layer, per cell."""
         f = np.zeros(self.n)
@@ -203,13 +267,18 @@ class SGNModel:
         return np.clip(f, 0.0, 1.0)
 
     def _update_breaking(self, dt: float) -> None:
-        """Breaking onset/termination from |zeta_t| = |q_x| against gamma sqrt(g h)."""
+        """Breaking onset where |zeta_t| = |q_x| > gamma sqrt(g h) (Kazolea et al. 2014) or
+        where the crest stands above kappa times the local still depth (Tonelli & Petti
+        2009, kappa = fluid.breaking_kappa); termination below gamma/2 and kappa/2."""
         q = self.q
         qx = np.zeros(self.n)
         qx[1:-1] = (q[2:] - q[:-2]) / (2 * self.dx)
         c = np.sqrt(self.g * np.maximum(self.h, 0.0))
-        on = np.abs(qx) > self.gamma * c
-        off = np.abs(qx) < 0.5 * self.gamma * c
+        d_loc = np.maximum(self.still - self.b, self.hdisp)
+        ratio = (self.h + self.b - self.still) / d_loc
+        kappa = self.kappa
+        on = (np.abs(qx) > self.gamma * c) | (ratio > kappa)
+        off = (np.abs(qx) < 0.5 * self.gamma * c) & (ratio < 0.5 * kappa)
         self.breaking = (self.breaking | on) & ~off & (self.h > self.hdisp)
 
     # ---- diagnostics -----------------------------------------------------------------------
@@ -247,8 +316,8 @@ class SGNModel:
         dh, dq, anh = np.empty(n), np.empty(n), np.empty(n)
         lh, lu = self._left(self.t)
         rh, ru = self._right()
-        K.rhs(self.h, self.q, self.be, self.dx, self.g, self.heps, self.hdisp, self.limiter,
-              self.dispersive, self.breaking, self.lk, lh, lu, 0.0, self.rk, rh, ru,
+        K.rhs(self.h, self.q, self.be, self.bd, self.dx, self.g, self.heps, self.hdisp,
+              self.limiter, self.dispersive, self.breaking, self.lk, lh, lu, 0.0, self.rk, rh, ru,
               self.wall_u, self.wall_a, self._porf(), self.ca_n, dh, dq, anh)
         return anh
 
@@ -263,7 +332,10 @@ class SGNModel:
         zw, bw = self.wall_surface()
         hw = max(zw - bw, 0.0)
         g1 = 0.0
-        if self.dispersive and hw > self.hdisp:
+        # hydrostatic where the model is: breaking (dispersion off) or dry near the wall
+        k = max(6, math.ceil(0.5 * hw / self.dx))
+        near = self.breaking[-k:].any() or (self.h[-k:] <= self.hdisp).any()
+        if self.dispersive and hw > self.hdisp and not near:
             dx = self.dx
             z = self.zeta
             anh = self.nonhydrostatic()

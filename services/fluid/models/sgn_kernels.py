@@ -18,6 +18,7 @@ import numpy as np
 from numba import njit
 
 NG = 2  # ghost cells each side
+NOHYD = 2
 
 
 @njit(cache=True, inline="always")
@@ -97,12 +98,14 @@ def thomas(lo, di, up, r, x):
 
 
 @njit(cache=True)
-def rhs(h, q, be, dx, g, heps, hdisp, limiter, dispersive, breaking, lk, lh, lu, lw, rk, rh,
+def rhs(h, q, be, bd, dx, g, heps, hdisp, limiter, dispersive, breaking, lk, lh, lu, lw, rk, rh,
         ru, rw, aw, porf, ca_n, dh, dq, anh):
     """Tendencies dh/dt, dq/dt of the SGN equations; fills anh (non-hydrostatic acceleration).
 
-    be: bed at cells incl. ghosts (N + 4). porf: fraction of the water column inside the porous
-    layer (N), ca_n = C_A / n. Returns the largest wave speed |u| + sqrt(g h).
+    be: bed at cells incl. ghosts (N + 4); bd: the smoothed bed of the dispersive operator
+    (its slope and curvature must not depend on the grid at kinks of the bed).
+    porf: fraction of the water column inside the porous layer (N), ca_n = C_A / n.
+    Returns the largest wave speed |u| + sqrt(g h).
     """
     n = h.shape[0]
     m = n + 2 * NG
@@ -184,7 +187,7 @@ def rhs(h, q, be, dx, g, heps, hdisp, limiter, dispersive, breaking, lk, lh, lu,
     for i in range(n):
         anh[i] = 0.0
     if dispersive:
-        _dispersion(he, ue, be, ze, dx, g, hdisp, breaking, lk, rk, aw, anh)
+        _dispersion(he, ue, bd, ze, dx, g, hdisp, breaking, lk, rk, aw, anh)
         for i in range(n):
             dq[i] += h[i] * anh[i]
     for i in range(n):
@@ -220,7 +223,7 @@ def _dispersion(he, ue, be, ze, dx, g, hdisp, breaking, lk, rk, aw, anh):
         j = i + NG
         act = he[j] > hdisp and he[j - 1] > hdisp and he[j + 1] > hdisp
         # hydrostatic next to characteristic boundaries (their ghosts carry no dispersion)
-        if (lk == 1 and i < 2) or (rk == 1 and i > n - 3):
+        if (lk == 1 and i < NOHYD) or (rk == 1 and i > n - 3):
             act = False
         if act and breaking.shape[0] == n:
             for k in range(max(0, i - 2), min(n, i + 3)):
@@ -281,7 +284,7 @@ def porous_drag(h, q, porf, alpha, beta, ca_n, dt, heps):
 
 
 @njit(cache=True)
-def rk2_step(h, q, be, dx, dt, g, heps, hdisp, limiter, dispersive, breaking, lk, lh0, lu0,
+def rk2_step(h, q, be, bd, dx, dt, g, heps, hdisp, limiter, dispersive, breaking, lk, lh0, lu0,
              lh1, lu1, lw0, lw1, rk, rh0, ru0, rh1, ru1, rw0, rw1, aw, porf, ca_n, alpha,
              beta):
     """One SSP-RK2 (Heun) step of length dt in place; boundary data at the start (0) and end (1)
@@ -292,7 +295,7 @@ def rk2_step(h, q, be, dx, dt, g, heps, hdisp, limiter, dispersive, breaking, lk
     anh = np.empty(n)
     h0 = h.copy()
     q0 = q.copy()
-    s1 = rhs(h, q, be, dx, g, heps, hdisp, limiter, dispersive, breaking, lk, lh0, lu0, lw0,
+    s1 = rhs(h, q, be, bd, dx, g, heps, hdisp, limiter, dispersive, breaking, lk, lh0, lu0, lw0,
              rk, rh0, ru0, rw0, aw, porf, ca_n, dh, dq, anh)
     h1 = h0 + dt * dh
     q1 = q0 + dt * dq
@@ -301,7 +304,7 @@ def rk2_step(h, q, be, dx, dt, g, heps, hdisp, limiter, dispersive, breaking, lk
             h1[i] = 0.0
         if h1[i] <= heps:
             q1[i] = 0.0
-    s2 = rhs(h1, q1, be, dx, g, heps, hdisp, limiter, dispersive, breaking, lk, lh1, lu1, lw1,
+    s2 = rhs(h1, q1, be, bd, dx, g, heps, hdisp, limiter, dispersive, breaking, lk, lh1, lu1, lw1,
              rk, rh1, ru1, rw1, aw, porf, ca_n, dh, dq, anh)
     for i in range(n):
         h[i] = 0.5 * (h0[i] + h1[i] + dt * dh[i])
