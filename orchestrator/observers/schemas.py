@@ -67,7 +67,14 @@ CONTACTS = _window("cosim.Contacts", {
 WINDOW = _window("cosim.CouplingWindow", {
     "t_start": NUM, "dt": NUM, "iterations": INT, "residual_pose": NUM,
     "residual_pressure": NUM, "converged": {"type": "boolean"}, "pressure_from_window": INT,
-    "wall_s": obj({"fluid": NUM, "dda": NUM, "save_restore": NUM, "orchestrator": NUM}),
+    "wall_s": obj({
+        "fluid": {**NUM, "description": "wall time in the fluid unit's step calls, s"},
+        "dda": {**NUM, "description": "wall time in the DDA unit's step calls, s"},
+        "save_restore": {**NUM, "description": "units' save and restore (implicit), s"},
+        "orchestrator": {**NUM, "description": "the rest of the window: guards, coupling "
+                         "algorithm, contact query, and the observers' handling of the "
+                         "previous window (logging happens after a window is accepted), s"},
+    }),
 })
 STATUS = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
