@@ -160,3 +160,40 @@ def test_cli_runs_and_plots(tmp_path, capsys):
     rc = cosim(["fluid", "scenarios/sloping-beach.toml", "--model", "analytic"])
     assert rc == 2
     assert "fluid.model" in capsys.readouterr().err
+
+
+def _explicit_slide(mass_ratio: float) -> float:
+    """Explicit (Gauss-Seidel, one pass per window) coupling of the SGN unit with a caisson
+    free to slide on a frictionless base, kicked at 1 mm/s in still water; returns |dx| at 2 s."""
+    import math
+
+    sc = _scene("wall-flat", "wave.height_m=1e-6", 'coupling.mode="two-way"',
+                'fluid.model="sgn"', "fluid.cell_size_m=0.05")
+    mass = mass_ratio * 1025.0 / math.sqrt(3.0)  # m_a = rho h^2 / sqrt(3), h = 1 m
+    unit = FluidUnit()
+    unit.setup(sc)
+    pr = sc.probes
+    own = pr.block == sc.wall.block
+    weight = -pr.normals[own, 0] * pr.length[own]
+    pose = np.zeros((sc.n_blocks, 3))
+    dt = 0.01
+    out = unit.step(0.0, dt, {"pose": pose})
+    f0 = float(np.sum(out["pressure"][own] * weight))
+    x, v, t = 0.0, 1e-3, dt
+    for _ in range(200):
+        f = float(np.sum(out["pressure"][own] * weight)) - f0
+        v += f / mass * dt
+        x += v * dt
+        pose[sc.wall.block, 0] = x
+        out = unit.step(t, dt, {"pose": pose})
+        t += dt
+    return abs(x)
+
+
+def test_light_caisson_makes_explicit_coupling_unstable():
+    """Added-mass instability of explicit partitioned coupling (Causin, Gerbeau & Nobile
+    2005): the two-way SGN wall pressure reacts to the wall acceleration with the added mass
+    m_a = rho h^2 / sqrt(3); a caisson lighter than m_a diverges under explicit coupling, a
+    heavier one stays at the scale of its 1 mm/s kick."""
+    assert _explicit_slide(0.5) > 0.1
+    assert _explicit_slide(3.0) < 5e-3

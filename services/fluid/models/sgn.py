@@ -15,17 +15,26 @@ G1 = -a_x + 2 u_x^2, G2 = b_x a + u^2 b_xx (the same closure gives the momentum 
 Numerics: finite volume, MUSCL + hydrostatic reconstruction (Audusse et al. 2004) with an HLL
 flux: well balanced (lake at rest exact) and positive (wet/dry fronts for run-up); the
 dispersive acceleration from a tridiagonal solve in every SSP-RK2 stage (sgn_kernels.py).
-Dispersion is switched off in dry or very shallow cells (h < 1e-3 d) and, for mildly breaking
-waves, where |zeta_t| > gamma sqrt(g h) (Kazolea et al. 2014; off again below gamma/2).
+The bed slope and curvature in the dispersive operator come from the bed smoothed over
+fluid.bed_smoothing_depths (SGN assumes a smooth bed; kinks must not give a grid-dependent
+b_xx). Dispersion is off in dry or very shallow cells (h < 1e-3 d) and where the wave breaks:
+onset where |zeta_t| > gamma sqrt(g h) (Kazolea et al. 2014) or the crest exceeds kappa times
+the local still depth (Tonelli & Petti 2009), end below half of both; the wall pressure is
+then hydrostatic (the model's own pressure there).
 
-Boundaries: seaward (x = 0) a characteristic boundary that feeds the incident solitary wave of
-Eq. 24-26 (or Grimshaw's, or the exact SGN wave) through the incoming Riemann invariant while
-the outgoing one leaves freely (generating-absorbing), or only absorbing, or a wall.
-Shoreward: the caisson's seaward face (scene.wall.x) as a reflecting wall (ghost cells
-mirrored); with two-way coupling it moves with the caisson's pose: its velocity enters the
-mirrored ghost velocity and its acceleration the elliptic boundary condition a = a_wall, so
-the wall pressure carries the added-mass reaction of the water. Without a wall the domain
-ends at the scene's end (wall or absorbing, fluid.outlet).
+Boundaries: seaward, by fluid.inlet: "extend" (default) starts the grid seaward of x = 0 so
+that the whole initial wave is inside at t = 0 (the paper puts the crest on the inlet and
+feeds the rest through it; for a permanent wave this is the same surface at x >= 0, without
+the start-up error of feeding a steep wave through a boundary), with an absorbing end;
+"generate" feeds the incident wave of fluid.inlet_wave (Eq. 24-26 / Grimshaw / exact SGN)
+through the incoming Riemann invariant and a relaxation zone of fluid.inlet_zone_depths
+(reflected waves leave through the outgoing invariant and are damped in the zone);
+"absorb" (still-water target) or "wall". Shoreward: the caisson's seaward face
+(scene.wall.x) as a reflecting wall (ghost cells mirrored); with two-way coupling it moves
+with the caisson's pose: its velocity enters the mirrored ghost velocity and its
+acceleration the elliptic boundary condition a = a_wall, so the wall pressure carries the
+added-mass reaction of the water (rho h^2 / sqrt(3) for a wall on a flat bed). Without a wall
+the domain ends at the scene's end (wall or absorbing, fluid.outlet).
 
 Porous layer (Eq. 3-5): the model bed under the layer is the layer's bottom (top of the core)
 and the water column includes the layer; in the fraction f of the column inside the layer
