@@ -57,7 +57,7 @@ def summarise(run: RunData) -> dict[str, Any]:
         "status": (run.status or {}).get("status", "unknown"),
         "message": (run.status or {}).get("message", ""),
         "windows": run.n_windows, "windows_planned": sc["n_windows"],
-        "simulated_s": float(run.t[-1]) if run.n_windows else 0.0,
+        "simulated_s": round(float(run.t[-1]), 9) if run.n_windows else 0.0,
         "wall_s": (run.status or {}).get("wall_s"),
     }
     if run.windows:

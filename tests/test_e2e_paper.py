@@ -194,16 +194,18 @@ def test_ctrl_c_finishes_the_log(tmp_path) -> None:
     out = tmp_path / "int"
     proc = subprocess.Popen(
         [sys.executable, "-m", "orchestrator.cli", "run", SCEN, "--out", str(out),
-         "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+         "--no-progress", "--set", "coupling.duration_s=60"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 60
     while not (out / "run.mcap").exists() and time.monotonic() < deadline:
         time.sleep(0.1)
-    time.sleep(1.5)
+    time.sleep(5.0)  # set-up (numba may compile) and some windows
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err.decode()
     run = read_run(out / "run.mcap")
     assert run.status["status"] == "interrupted"
-    assert 0 < run.n_windows < 3000
+    assert 0 < run.n_windows < 6000
     counts = check_run_log(out / "run.mcap")
     assert counts["/dda/pose"] == counts["/coupling/window"] == run.n_windows
+    assert json.loads((out / "summary.json").read_text())["status"] == "interrupted"

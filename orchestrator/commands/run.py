@@ -57,10 +57,23 @@ def run(args: argparse.Namespace) -> int:
     observers = [McapLogger(mcap_path, blocks_every=args.blocks_every)]
     if not args.no_progress:
         observers.append(ProgressBar())
-    outcome = run_coupled(scene, fluid, dda, observers, scenario_text=text)
-    summary = summarise(read_run(mcap_path))
-    summary["wall_s"] = outcome.wall_s
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    def write_summary(wall_s: float | None) -> dict:
+        summary = summarise(read_run(mcap_path))
+        if wall_s is not None:
+            summary["wall_s"] = wall_s
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n",
+                                          encoding="utf-8")
+        return summary
+
+    try:
+        outcome = run_coupled(scene, fluid, dda, observers, scenario_text=text)
+    except KeyboardInterrupt:
+        if mcap_path.exists():
+            write_summary(None)  # the log is finished: sum up the windows done
+            print(f"cosim run: {mcap_path} and summary.json hold the completed windows",
+                  file=sys.stderr)
+        raise
+    summary = write_summary(outcome.wall_s)
     st = outcome.status
     if outcome.failure is not None:
         print(f"cosim run: failed: {outcome.failure}", file=sys.stderr)
