@@ -16,7 +16,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
 DENSE_LIMIT = 96  # unknowns up to which a dense LU beats the sparse solver
-ITER_RTOL = 1e-12  # relative residual of the iterative solve
+ITER_RTOL = 1e-9  # relative residual of the iterative solve (D to about 1e-9)
 
 
 @nb.njit(cache=True)
@@ -220,19 +220,73 @@ def assemble_bsr(kd, gn, gs, ann, ass, asn, bv, be, midx):
     return data, indices, indptr, diag
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, fastmath=True)
 def _bsr_mv(data, indices, indptr, x, out):
     nm = indptr.shape[0] - 1
     for r in range(nm):
-        for a in range(6):
-            out[r, a] = 0.0
+        o0 = o1 = o2 = o3 = o4 = o5 = 0.0
         for q in range(indptr[r], indptr[r + 1]):
             j = indices[q]
-            for a in range(6):
-                acc = 0.0
-                for b in range(6):
-                    acc += data[q, a, b] * x[j, b]
-                out[r, a] += acc
+            a = data[q]
+            x0, x1, x2, x3, x4, x5 = x[j, 0], x[j, 1], x[j, 2], x[j, 3], x[j, 4], x[j, 5]
+            o0 += (a[0, 0] * x0 + a[0, 1] * x1 + a[0, 2] * x2
+                   + a[0, 3] * x3 + a[0, 4] * x4 + a[0, 5] * x5)
+            o1 += (a[1, 0] * x0 + a[1, 1] * x1 + a[1, 2] * x2
+                   + a[1, 3] * x3 + a[1, 4] * x4 + a[1, 5] * x5)
+            o2 += (a[2, 0] * x0 + a[2, 1] * x1 + a[2, 2] * x2
+                   + a[2, 3] * x3 + a[2, 4] * x4 + a[2, 5] * x5)
+            o3 += (a[3, 0] * x0 + a[3, 1] * x1 + a[3, 2] * x2
+                   + a[3, 3] * x3 + a[3, 4] * x4 + a[3, 5] * x5)
+            o4 += (a[4, 0] * x0 + a[4, 1] * x1 + a[4, 2] * x2
+                   + a[4, 3] * x3 + a[4, 4] * x4 + a[4, 5] * x5)
+            o5 += (a[5, 0] * x0 + a[5, 1] * x1 + a[5, 2] * x2
+                   + a[5, 3] * x3 + a[5, 4] * x4 + a[5, 5] * x5)
+        out[r, 0] = o0
+        out[r, 1] = o1
+        out[r, 2] = o2
+        out[r, 3] = o3
+        out[r, 4] = o4
+        out[r, 5] = o5
+
+
+@nb.njit(cache=True)
+def _inv6(a, out):
+    """Inverse of a 6x6 matrix by Gauss-Jordan elimination with partial pivoting."""
+    m = a.copy()
+    for i in range(6):
+        for j in range(6):
+            out[i, j] = 1.0 if i == j else 0.0
+    for c in range(6):
+        piv = c
+        best = abs(m[c, c])
+        for r in range(c + 1, 6):
+            if abs(m[r, c]) > best:
+                best = abs(m[r, c])
+                piv = r
+        if piv != c:
+            for j in range(6):
+                m[c, j], m[piv, j] = m[piv, j], m[c, j]
+                out[c, j], out[piv, j] = out[piv, j], out[c, j]
+        d = 1.0 / m[c, c]
+        for j in range(6):
+            m[c, j] *= d
+            out[c, j] *= d
+        for r in range(6):
+            if r != c:
+                f = m[r, c]
+                if f != 0.0:
+                    for j in range(6):
+                        m[r, j] -= f * m[c, j]
+                        out[r, j] -= f * out[c, j]
+
+
+@nb.njit(cache=True)
+def _block_inverses(data, diag):
+    nm = diag.shape[0]
+    inv = np.empty((nm, 6, 6))
+    for r in range(nm):
+        _inv6(data[diag[r]], inv[r])
+    return inv
 
 
 @nb.njit(cache=True)
@@ -249,10 +303,7 @@ def _block_apply(inv, v, out):
 def bicgstab_bsr(data, indices, indptr, diag, b, x0, rtol, maxiter):
     """BiCGSTAB (van der Vorst 1992) on a BSR matrix with a block-Jacobi preconditioner.
     Returns (x, converged)."""
-    nm = b.shape[0]
-    inv = np.empty((nm, 6, 6))
-    for r in range(nm):
-        inv[r] = np.linalg.inv(data[diag[r]])
+    inv = _block_inverses(data, diag)
     x = x0.copy()
     r = np.empty_like(b)
     _bsr_mv(data, indices, indptr, x, r)
@@ -295,15 +346,53 @@ def bicgstab_bsr(data, indices, indptr, diag, b, x0, rtol, maxiter):
     return x, False
 
 
+@nb.njit(cache=True)
+def pcg_bsr(data, indices, indptr, diag, b, x0, rtol, maxiter):
+    """Conjugate gradients with the block-Jacobi preconditioner, for the symmetric positive
+    definite system (no sliding contact). Returns (x, converged)."""
+    inv = _block_inverses(data, diag)
+    x = x0.copy()
+    ax = np.empty_like(b)
+    _bsr_mv(data, indices, indptr, x, ax)
+    r = b - ax
+    bnorm = np.sqrt(np.sum(b * b))
+    if bnorm == 0.0:
+        return np.zeros_like(b), True
+    z = np.empty_like(b)
+    _block_apply(inv, r, z)
+    p = z.copy()
+    rz = np.sum(r * z)
+    q = np.empty_like(b)
+    for _it in range(maxiter):
+        if np.sqrt(np.sum(r * r)) <= rtol * bnorm:
+            return x, True
+        _bsr_mv(data, indices, indptr, p, q)
+        pq = np.sum(p * q)
+        if pq <= 0.0:
+            return x, False
+        alpha = rz / pq
+        x += alpha * p
+        r -= alpha * q
+        _block_apply(inv, r, z)
+        rz_new = np.sum(r * z)
+        p = z + (rz_new / rz) * p
+        rz = rz_new
+    return x, np.sqrt(np.sum(r * r)) <= rtol * bnorm
+
+
 def _iterative(kd, gn, gs, ann, ass, asn, bv, be, midx, rhs, x0):
-    """BiCGSTAB on the BSR matrix with a block-Jacobi (6x6 inverse) preconditioner; the
-    inertia term 2M/dt^2 makes Eq. 18 strongly block-diagonal, so it converges in a few
-    iterations. Falls back to a sparse LU when it does not."""
+    """CG (symmetric case) or BiCGSTAB (with sliding friction) on the BSR matrix with a
+    block-Jacobi (6x6 inverse) preconditioner; the inertia term 2M/dt^2 makes Eq. 18
+    strongly block-diagonal, so it converges in a few tens of iterations. Falls back to a
+    sparse LU when it does not."""
     nm = kd.shape[0]
     data, indices, indptr, diag = assemble_bsr(kd, gn, gs, ann, ass, asn, bv, be, midx)
     x0 = np.zeros((nm, 6)) if x0 is None else np.ascontiguousarray(x0)
-    x, ok = bicgstab_bsr(data, indices, indptr, diag, np.ascontiguousarray(rhs), x0,
-                         ITER_RTOL, 500)
+    b = np.ascontiguousarray(rhs)
+    if np.any(asn != 0.0):  # sliding friction makes the system non-symmetric
+        x, ok = bicgstab_bsr(data, indices, indptr, diag, b, x0, ITER_RTOL, 500)
+    else:
+        x, ok = pcg_bsr(data, indices, indptr, diag, b, x0, ITER_RTOL, 1000)
     if not ok:
         a = sp.bsr_matrix((data, indices, indptr), shape=(6 * nm, 6 * nm)).tocsc()
         x = spsolve(a, rhs.reshape(-1), permc_spec="MMD_AT_PLUS_A").reshape(nm, 6)
