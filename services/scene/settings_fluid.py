@@ -61,6 +61,11 @@ class FluidSettings(BaseModel):
         description="breaking onset when the crest exceeds kappa times the local still depth "
         "(Tonelli & Petti 2009)",
     )
+    breaking_ramp_s: float | None = Field(
+        None, ge=0, le=100.0,
+        description="time over which dispersion fades out/in at breaking onset/end, s "
+        "(None: 0.5 sqrt(d/g))",
+    )
     bed_smoothing_depths: float = Field(
         0.25, ge=0, le=5.0,
         description="width (in still-water depths) of the Gaussian smoothing of the bed seen by "

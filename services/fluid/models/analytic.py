@@ -86,14 +86,12 @@ class AnalyticModel:
 
     def velocity_at(self, x: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=float)
-        d = self.wave.d
-        u = self.wave.u_mean(x, self.t)
-        w = self.wave.velocity(x, 0.5 * d, self.t)[1]
-        if self.xw is not None:
-            xm = 2.0 * self.xw - x
-            u = u - self.wave.u_mean(xm, self.t)
-            w = w + self.wave.velocity(xm, 0.5 * d, self.t)[1]
-        return np.column_stack([u, w])
+        if self.xw is None:
+            u, w = self.wave.mean_velocities(x, self.t)
+            return np.column_stack([u, w])
+        n = x.shape[0]
+        u, w = self.wave.mean_velocities(np.concatenate([x, 2.0 * self.xw - x]), self.t)
+        return np.column_stack([u[:n] - u[n:], w[:n] + w[n:]])
 
     def wall_eta(self, t: float | None = None) -> float:
         if self.xw is None:

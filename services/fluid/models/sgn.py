@@ -150,6 +150,9 @@ class SGNModel:
         self.h = h
         self.q = h * u
         self.breaking = np.zeros(n, dtype=np.bool_)
+        self.omega = np.ones(n)  # dispersion weight: 1 dispersive, 0 breaking
+        self.ramp = fs.breaking_ramp_s if fs.breaking_ramp_s is not None else (
+            0.5 * math.sqrt(d / self.g))
         self.wall_dx = 0.0  # wall displacement at the end of the last window
         self.wall_u = 0.0  # wall velocity at the end of the last window
         self.wall_a = 0.0  # wall acceleration over the last window
@@ -229,7 +232,7 @@ class SGNModel:
             rw0 = u0 + acc * tau
             rw1 = u0 + acc * (tau + h_step)
             K.rk2_step(self.h, self.q, self.be, self.bd, self.dx, h_step, g, self.heps, self.hdisp,
-                       self.limiter, self.dispersive, self.breaking, self.lk, lh0, lu0, lh1,
+                       self.limiter, self.dispersive, self.omega, self.lk, lh0, lu0, lh1,
                        lu1, 0.0, 0.0, self.rk, rh, ru, rh, ru, rw0, rw1, acc, self._porf(),
                        self.ca_n, self.alpha, self.beta)
             if self.zone_n:
@@ -289,6 +292,17 @@ class SGNModel:
         on = (np.abs(qx) > self.gamma * c) | (ratio > kappa)
         off = (np.abs(qx) < 0.5 * self.gamma * c) & (ratio < 0.5 * kappa)
         self.breaking = (self.breaking | on) & ~off & (self.h > self.hdisp)
+        # dispersion weight: 0 on breaking cells and 2 cells around, relaxed in time
+        b = self.breaking
+        spread = b.copy()
+        spread[1:] |= b[:-1]
+        spread[:-1] |= b[1:]
+        spread[2:] |= b[:-2]
+        spread[:-2] |= b[2:]
+        target = np.where(spread, 0.0, 1.0)
+        w = math.exp(-dt / self.ramp) if self.ramp > 0 else 0.0
+        self.omega = target + (self.omega - target) * w
+        self.omega[self.omega < 1e-3] = 0.0
 
     # ---- diagnostics -----------------------------------------------------------------------
     @property
@@ -326,7 +340,7 @@ class SGNModel:
         lh, lu = self._left(self.t)
         rh, ru = self._right()
         K.rhs(self.h, self.q, self.be, self.bd, self.dx, self.g, self.heps, self.hdisp,
-              self.limiter, self.dispersive, self.breaking, self.lk, lh, lu, 0.0, self.rk, rh, ru,
+              self.limiter, self.dispersive, self.omega, self.lk, lh, lu, 0.0, self.rk, rh, ru,
               self.wall_u, self.wall_a, self._porf(), self.ca_n, dh, dq, anh)
         return anh
 
@@ -343,8 +357,11 @@ class SGNModel:
         g1 = 0.0
         # hydrostatic where the model is: breaking (dispersion off) or dry near the wall
         k = max(6, math.ceil(0.5 * hw / self.dx))
-        near = self.breaking[-k:].any() or (self.h[-k:] <= self.hdisp).any()
-        if self.dispersive and hw > self.hdisp and not near:
+        # (all or nothing: at a bore the gradients in G1 are meaningless, even if weighted)
+        weight = 1.0 if float(self.omega[-k:].min()) >= 0.999 else 0.0
+        if (self.h[-k:] <= self.hdisp).any():
+            weight = 0.0
+        if self.dispersive and hw > self.hdisp and weight > 0.0:
             dx = self.dx
             z = self.zeta
             anh = self.nonhydrostatic()
@@ -355,7 +372,7 @@ class SGNModel:
             u = self.u
             v1, v2 = u[-1] - uw, u[-2] - uw
             ux = -(27 * v1 - v2) / (12 * dx)
-            g1 = -(ah_x + anh_x) + 2 * ux**2
+            g1 = weight * (-(ah_x + anh_x) + 2 * ux**2)
         s = np.clip(y - bw, 0.0, None)
         p = self.rho * (self.g * (zw - y) + g1 * (hw**2 - s**2) / 2.0)
         return np.where(y < zw, p, 0.0)
@@ -366,6 +383,7 @@ class SGNModel:
     # ---- state -----------------------------------------------------------------------------
     def get_state(self) -> dict:
         return {"h": self.h.copy(), "q": self.q.copy(), "breaking": self.breaking.copy(),
+                "omega": self.omega.copy(),
                 "t": self.t, "wall_dx": self.wall_dx, "wall_u": self.wall_u,
                 "wall_a": self.wall_a, "steps": self.steps}
 
@@ -373,6 +391,7 @@ class SGNModel:
         self.h = np.array(s["h"], dtype=float)
         self.q = np.array(s["q"], dtype=float)
         self.breaking = np.array(s["breaking"], dtype=np.bool_)
+        self.omega = np.array(s["omega"], dtype=float)
         self.t = float(s["t"])
         self.wall_dx = float(s["wall_dx"])
         self.wall_u = float(s["wall_u"])

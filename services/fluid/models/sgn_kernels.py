@@ -98,7 +98,7 @@ def thomas(lo, di, up, r, x):
 
 
 @njit(cache=True)
-def rhs(h, q, be, bd, dx, g, heps, hdisp, limiter, dispersive, breaking, lk, lh, lu, lw, rk, rh,
+def rhs(h, q, be, bd, dx, g, heps, hdisp, limiter, dispersive, omega, lk, lh, lu, lw, rk, rh,
         ru, rw, aw, porf, ca_n, dh, dq, anh):
     """Tendencies dh/dt, dq/dt of the SGN equations; fills anh (non-hydrostatic acceleration).
 
@@ -187,7 +187,7 @@ def rhs(h, q, be, bd, dx, g, heps, hdisp, limiter, dispersive, breaking, lk, lh,
     for i in range(n):
         anh[i] = 0.0
     if dispersive:
-        _dispersion(he, ue, bd, ze, dx, g, hdisp, breaking, lk, rk, aw, anh)
+        _dispersion(he, ue, bd, ze, dx, g, hdisp, omega, lk, rk, aw, anh)
         for i in range(n):
             dq[i] += h[i] * anh[i]
     for i in range(n):
@@ -197,8 +197,9 @@ def rhs(h, q, be, bd, dx, g, heps, hdisp, limiter, dispersive, breaking, lk, lh,
 
 
 @njit(cache=True)
-def _dispersion(he, ue, be, ze, dx, g, hdisp, breaking, lk, rk, aw, anh):
-    """Solve (h + hT) a_nh = hT[g zeta_x] - hQ(u) (see sgn.py) for the interior cells."""
+def _dispersion(he, ue, be, ze, dx, g, hdisp, omega, lk, rk, aw, anh):
+    """Solve (h + hT) a_nh = hT[g zeta_x] - hQ(u) (see sgn.py) for the interior cells, then
+    weight a_nh by omega (1: dispersive, 0: breaking, hydrostatic)."""
     m = he.shape[0]
     n = m - 2 * NG
     w = np.zeros(m)  # g zeta_x
@@ -225,10 +226,8 @@ def _dispersion(he, ue, be, ze, dx, g, hdisp, breaking, lk, rk, aw, anh):
         # hydrostatic next to characteristic boundaries (their ghosts carry no dispersion)
         if (lk == 1 and i < NOHYD) or (rk == 1 and i > n - 3):
             act = False
-        if act and breaking.shape[0] == n:
-            for k in range(max(0, i - 2), min(n, i + 3)):
-                if breaking[k]:
-                    act = False
+        if omega[i] < 1e-3:  # breaking: dispersion off
+            act = False
         if not act:
             continue
         hj = he[j]
@@ -259,6 +258,8 @@ def _dispersion(he, ue, be, ze, dx, g, hdisp, breaking, lk, rk, aw, anh):
             di[n - 1] += up[n - 1]
     up[n - 1] = 0.0
     thomas(lo, di, up, r, anh)
+    for i in range(n):
+        anh[i] *= omega[i]
 
 
 @njit(cache=True)
@@ -284,7 +285,7 @@ def porous_drag(h, q, porf, alpha, beta, ca_n, dt, heps):
 
 
 @njit(cache=True)
-def rk2_step(h, q, be, bd, dx, dt, g, heps, hdisp, limiter, dispersive, breaking, lk, lh0, lu0,
+def rk2_step(h, q, be, bd, dx, dt, g, heps, hdisp, limiter, dispersive, omega, lk, lh0, lu0,
              lh1, lu1, lw0, lw1, rk, rh0, ru0, rh1, ru1, rw0, rw1, aw, porf, ca_n, alpha,
              beta):
     """One SSP-RK2 (Heun) step of length dt in place; boundary data at the start (0) and end (1)
@@ -295,7 +296,7 @@ def rk2_step(h, q, be, bd, dx, dt, g, heps, hdisp, limiter, dispersive, breaking
     anh = np.empty(n)
     h0 = h.copy()
     q0 = q.copy()
-    s1 = rhs(h, q, be, bd, dx, g, heps, hdisp, limiter, dispersive, breaking, lk, lh0, lu0, lw0,
+    s1 = rhs(h, q, be, bd, dx, g, heps, hdisp, limiter, dispersive, omega, lk, lh0, lu0, lw0,
              rk, rh0, ru0, rw0, aw, porf, ca_n, dh, dq, anh)
     h1 = h0 + dt * dh
     q1 = q0 + dt * dq
@@ -304,7 +305,7 @@ def rk2_step(h, q, be, bd, dx, dt, g, heps, hdisp, limiter, dispersive, breaking
             h1[i] = 0.0
         if h1[i] <= heps:
             q1[i] = 0.0
-    s2 = rhs(h1, q1, be, bd, dx, g, heps, hdisp, limiter, dispersive, breaking, lk, lh1, lu1, lw1,
+    s2 = rhs(h1, q1, be, bd, dx, g, heps, hdisp, limiter, dispersive, omega, lk, lh1, lu1, lw1,
              rk, rh1, ru1, rw1, aw, porf, ca_n, dh, dq, anh)
     for i in range(n):
         h[i] = 0.5 * (h0[i] + h1[i] + dt * dh[i])

@@ -119,6 +119,20 @@ class SolitaryWave:
         ux = (self.u_mean(np.asarray(x) + dx, t) - self.u_mean(np.asarray(x) - dx, t)) / (2 * dx)
         return u + 0.0 * y, -y * ux
 
+    def mean_velocities(self, x: np.ndarray, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Depth-averaged u and the vertical velocity at mid-depth (y = d/2), in one pass."""
+        d, g = self.d, self.g
+        if self.theory == "boussinesq":
+            eta, d1, d2, d3 = self._sech_derivs(x, t)
+            sq = math.sqrt(g * d)
+            u = math.sqrt(g / d) * (eta - eta**2 / (4.0 * d) + d**2 / 6.0 * d2)
+            w = -0.5 * sq * ((1.0 - eta / (2.0 * d)) * d1 + d**2 / 3.0 * 0.875 * d3)
+            return u, w
+        u = self.u_mean(x, t)
+        dx = 1e-4 * d
+        ux = (self.u_mean(np.asarray(x) + dx, t) - self.u_mean(np.asarray(x) - dx, t)) / (2 * dx)
+        return u, -0.5 * d * ux
+
     def u_mean(self, x: np.ndarray | float, t: float = 0.0) -> np.ndarray:
         """Depth-averaged horizontal velocity, m/s."""
         d, g = self.d, self.g
