@@ -108,7 +108,20 @@ def test_replay_with_another_scenario_file(paper_run, tmp_path) -> None:
 def test_replay_with_other_probe_layout_is_refused(paper_run, capsys) -> None:
     code = main(["replay", str(paper_run / "run.mcap"), "--set", "probes.spacing_m=0.25"])
     assert code == 2
-    assert "probe layout differs from the recording" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "probe layout differs from the recording on caisson" in err
+    assert "not still water" in err
+
+
+def test_replay_with_another_armour_shape(paper_run) -> None:
+    """The SGN unit gives the armour units behind the caisson still water (pressure.py), so a
+    new shape is replayable; tetrapods settle differently from cubes."""
+    out = paper_run / "replay-tetra"
+    assert main(["replay", str(paper_run / "run.mcap"), "--out", str(out), "--no-progress",
+                 "--set", 'armour.shape="tetrapod"']) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["replay"]["blocks_with_new_probes"] == [f"unit{i}" for i in range(1, 7)]
+    assert s["replay"]["max_pose_difference"] > 1e-6
 
 
 def _light(out, scheme: str, acc: str = "aitken"):

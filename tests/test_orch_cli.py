@@ -178,3 +178,24 @@ def test_duration_must_be_whole_windows(toys, tmp_path, capsys) -> None:
     assert code == 2
     assert "coupling.window_s" in capsys.readouterr().err
     assert not (tmp_path / "run.mcap").exists()
+
+
+def test_replay_new_armour_shape_in_still_water(toys, tmp_path, capsys) -> None:
+    """The armour units behind the wall saw still water only (the toy fluid's pulse is on the
+    seaward face), so other shapes can be replayed: they get still water too."""
+    out = tmp_path / "r"
+    main(["run", SCEN, "--out", str(out), *SHORT])
+    capsys.readouterr()
+    assert main(["replay", str(out / "run.mcap"), "--no-progress", "--out", str(tmp_path / "t"),
+                 "--set", 'armour.shape="tetrapod"']) == 0
+    text = capsys.readouterr().out
+    assert "new probes on unit1, unit2" in text and "still-water pressure" in text
+    rep = read_run(tmp_path / "t" / "replay.mcap")
+    from services.scene import load_scene
+
+    scene = load_scene(SCEN, ['armour.shape="tetrapod"'])
+    assert len(rep.scene["probes"]["points"]) == scene.probes.count
+    pr = scene.probes
+    arm = np.isin(pr.block, [i for i, b in enumerate(scene.blocks) if b.kind == "armour"])
+    still = 1025.0 * 9.81 * np.clip(10.0 - pr.points[arm, 1], 0, None)
+    assert np.allclose(rep.pressure[-1, arm], still, rtol=1e-12, atol=1e-9)

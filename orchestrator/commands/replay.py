@@ -26,13 +26,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
-
     from orchestrator.cli import UserError
     from orchestrator.observers.mcap_log import McapLogger
     from orchestrator.observers.progress import ProgressBar
     from orchestrator.readback import read_run
-    from orchestrator.replay import PlaybackFluid, check_probe_layout, replay_overrides
+    from orchestrator.replay import PlaybackFluid, pose_difference, probe_map, replay_overrides
     from orchestrator.runner import run_coupled
     from orchestrator.summary import summarise
     from orchestrator.transports import inproc
@@ -56,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
             f"{source} asks for coupling.window_s = {sc.coupling.window_s:g} s, the recording "
             f"has {data.scene['window_s']:g} s; a replay needs the recorded windows")
     scene = build_scene(sc, text)
-    check_probe_layout(data, scene)
+    mapping = probe_map(data, scene)
     out = Path(args.out) if args.out else data.path.parent / "replay"
     out.mkdir(parents=True, exist_ok=True)
     resolved = scenario_to_toml(sc)
@@ -65,17 +63,21 @@ def run(args: argparse.Namespace) -> int:
     observers = [McapLogger(mcap_path)]
     if not args.no_progress:
         observers.append(ProgressBar())
-    outcome = run_coupled(scene, PlaybackFluid(data), inproc.make_dda(), observers,
+    outcome = run_coupled(scene, PlaybackFluid(data, mapping), inproc.make_dda(), observers,
                           scenario_text=resolved)
     new = read_run(mcap_path)
     summary = summarise(new)
     n = new.n_windows
-    diff = float(np.abs(new.pose[:n] - data.pose[:n]).max()) if n else 0.0
-    summary["replay"] = {"source": str(data.path), "max_pose_difference": diff, "windows": n}
+    diff = pose_difference(new, data)
+    summary["replay"] = {"source": str(data.path), "max_pose_difference": diff, "windows": n,
+                         "blocks_with_new_probes": list(mapping.changed)}
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     if outcome.failure is not None:
         print(f"cosim replay: failed: {outcome.failure}", file=sys.stderr)
         return 1
+    if mapping.changed:
+        print(f"new probes on {', '.join(mapping.changed)}: the recording shows still water "
+              "there throughout, so they get still-water pressure")
     print(f"replayed {n} windows of {data.path}; largest pose difference from the recording "
           f"{diff:.3e} (m or rad)")
     print(f"wrote {mcap_path}, {out / 'scenario.toml'}, {out / 'summary.json'}")
