@@ -170,3 +170,41 @@ def test_wall_moves_added_mass():
     f_nh = np.trapezoid(p - p_h, y)
     ref = -1025.0 * (zw - bw) ** 2 * acc / math.sqrt(3.0)
     assert abs(f_nh / ref - 1) < 0.03
+
+
+def test_generating_inlet_feeds_the_wave():
+    """Generating-absorbing inlet (Riemann invariant + relaxation zone): the exact SGN solitary
+    wave a/h = 0.2 fed through x = 0 (crest 10 m outside at t = 0) arrives 30 m inside with
+    its amplitude within 1 % (Serre 1953), and Eq. 24's Boussinesq wave (paper) within 6 %
+    (it reshapes into the model's own solitary wave plus a tail)."""
+    for profile, tol in (("sgn_exact", 0.01), ("scene", 0.06)):
+        sc = _scene("flat-channel", "wave.crest_x_m=-10", 'fluid.inlet="generate"',
+                    f'fluid.inlet_wave="{profile}"', "fluid.cell_size_m=0.05")
+        m = SGNModel(sc)
+        assert m.x0 == 0.0 and m.zeta.max() - m.still < 0.01
+        peak, t = 0.0, 0.0
+        while t < 16.0:
+            m.advance(t, 0.02)
+            t += 0.02
+            peak = max(peak, float(m.eta_at(np.array([30.0]))[0]))
+        assert abs(peak / 0.2 - 1) < tol
+
+
+def test_dispersive_acceleration_of_exact_solitary_wave():
+    """The elliptic step returns the non-hydrostatic acceleration of the exact SGN solitary
+    wave: a = u_t + u u_x = (u - c) u_x for a wave steady in x - ct, a_nh = a + g eta_x
+    (Serre 1953), to discretisation accuracy (2nd order: error / 4 when dx / 2)."""
+    errs = []
+    for dx in (0.1, 0.05):
+        sc = _scene("flat-channel", "wave.height_m=0.3", "wave.crest_x_m=30",
+                    f"fluid.cell_size_m={dx}", 'fluid.inlet="absorb"')
+        m = SGNModel(sc)
+        w = m.init_wave
+        x = m.xc
+        h = 1e-5
+        ux = (w.u_mean(x + h) - w.u_mean(x - h)) / (2 * h)
+        eta_x = (w.eta(x + h) - w.eta(x - h)) / (2 * h)
+        exact = (w.u_mean(x) - w.c) * ux + 9.81 * eta_x
+        errs.append(np.abs(m.nonhydrostatic() - exact).max() / np.abs(exact).max())
+    assert errs[0] < 5e-3
+    assert errs[1] < errs[0] / 3.0
