@@ -13,18 +13,24 @@ from services.dda.testing import box, model, rotated
 G = 9.81
 
 
-def _incline(theta_deg: float, phi_deg: float, dt: float = 1e-3):
+def _incline(theta_deg: float, phi_deg: float, dt: float = 1e-3, split: bool = False):
     th = math.radians(theta_deg)
-    base = rotated(box(-6.0, -1.0, 6.0, 0.0), th)
-    blk = rotated(box(-0.5, 0.0, 0.5, 1.0), th)
+    if split:  # the slope made of two collinear edges: the block slides across the joint
+        base = rotated(np.array([[-6, -1], [6, -1], [6, 0], [0, 0], [-6, 0]], float), th)
+        blk = rotated(box(0.3, 0.0, 1.3, 1.0), th)
+    else:
+        base = rotated(box(-6.0, -1.0, 6.0, 0.0), th)
+        blk = rotated(box(-0.5, 0.0, 0.5, 1.0), th)
     return model([base, blk], [True, False], friction=math.tan(math.radians(phi_deg)),
                  dt_max=dt), th
 
 
-def test_incline_sliding_distance():
+@pytest.mark.parametrize("split", [False, True])
+def test_incline_sliding_distance(split):
     """Block on an incline, phi < theta: s(t) = 1/2 g (sin th - tan phi cos th) t^2
-    (Coulomb friction, rigid block; ntdda meets it within 0.3% at dt = 1e-3). Within 1% at 1 s."""
-    m, th = _incline(30.0, 20.0)
+    (Coulomb friction, rigid block; ntdda meets it within 0.3% at dt = 1e-3). Within 1% at 1 s,
+    also when the slope is two edges and the block's contacts pass from one to the next."""
+    m, th = _incline(30.0, 20.0, split=split)
     m.advance(1.0)
     s = float(np.linalg.norm(m.pose()[1, :2]))
     exact = 0.5 * G * (math.sin(th) - math.tan(math.radians(20.0)) * math.cos(th))

@@ -1,7 +1,10 @@
-"""`python -m services.dda`: reserved for the ZeroMQ service of the DDA unit (not built yet)."""
+"""`python -m services.dda [--bind ENDPOINT]`: the DDA unit as a ZeroMQ REQ/REP service
+(the transport lives in services.protocol.server; the unit knows nothing of it)."""
 
 import sys
 
-print("services.dda: the ZeroMQ service is not built yet; use `cosim dda SCENARIO`.",
-      file=sys.stderr)
-sys.exit(2)
+from services.dda.unit import DdaUnit
+from services.protocol.server import main
+
+if __name__ == "__main__":
+    sys.exit(main(DdaUnit, "dda"))

@@ -205,6 +205,7 @@ class DdaModel:
         tref = fo[:, C_T].copy()
         sgn = np.zeros(m, np.int8)
         bond = np.zeros(m, bool)
+        hit = np.zeros(m, bool)
         if self.hkey.size and m:
             pos = np.searchsorted(self.hkey, key)
             pos = np.minimum(pos, self.hkey.size - 1)
@@ -217,7 +218,37 @@ class DdaModel:
             closed[hit] = self.hstate[hp] > OPEN
             tref[closed] = self.htref[pos[closed]]
         ds0 = (fo[:, C_T] - tref) * fo[:, C_L]
+        if self.hkey.size and m:
+            self._transfer(key, hit, state, sgn, bond, ds0)
         return state, ds0, sgn, bond
+
+    def _transfer(self, key, hit, state, sgn, bond, ds0) -> None:
+        """A vertex that slid across a vertex of the other block onto the adjacent edge keeps
+        its contact state, slip direction and bond (the shear spring restarts unstretched)."""
+        nv = self.verts.shape[0]
+        hv, he = np.divmod(self.hkey, nv)
+        new = np.flatnonzero(~hit & np.isin(key // nv, hv))
+        if new.size == 0:
+            return
+        current = set(key.tolist())
+        for c in new:
+            v, e = divmod(int(key[c]), nv)
+            lo = np.searchsorted(hv, v)
+            hi = np.searchsorted(hv, v, side="right")
+            if lo == hi:
+                continue
+            b = self.vblock[e]
+            n0, n1 = self.voff[b], self.voff[b + 1]
+            nb_ = n1 - n0
+            prev_e = n0 + (e - n0 - 1) % nb_
+            next_e = n0 + (e - n0 + 1) % nb_
+            for q in range(lo, hi):
+                if he[q] in (prev_e, next_e) and int(self.hkey[q]) not in current:
+                    state[c] = self.hstate[q]
+                    sgn[c] = self.hsgn[q]
+                    bond[c] = self.hbond[q]
+                    ds0[c] = 0.0
+                    break
 
     # ---------------------------------------------------------------- one sub-step
     def _block_terms(self, h: float):

@@ -80,6 +80,9 @@ class DdaUnit:
             p = np.asarray(inputs[PRESSURE], float).reshape(-1)
             if p.size != self.load.t.size:
                 raise UnitError("dda", f"pressure has {p.size} values; expected {self.load.t.size}")
+            if not np.all(np.isfinite(p)):
+                raise UnitError("dda", f"pressure has {np.count_nonzero(~np.isfinite(p))} "
+                                "non-finite values")
             self.pressure = p.copy()
         load, pressure = self.load, self.pressure
         if pressure.size and np.any(pressure):
