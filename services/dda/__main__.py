@@ -1,10 +1,9 @@
-"""`python -m services.dda [--bind ENDPOINT]`: the DDA unit as a ZeroMQ REQ/REP service
-(the transport lives in services.protocol.server; the unit knows nothing of it)."""
+"""`python -m services.dda [--bind ENDPOINT]`: the DDA unit as a ZeroMQ REP service
+(binds to 127.0.0.1 unless told otherwise)."""
 
 import sys
 
 from services.dda.unit import DdaUnit
 from services.protocol.server import main
 
-if __name__ == "__main__":
-    sys.exit(main(DdaUnit, "dda"))
+sys.exit(main(DdaUnit, "dda"))
