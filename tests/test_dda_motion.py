@@ -129,3 +129,32 @@ def test_block_at_rest_keeps_still(angle):
     elastic = 2400 * 0.5 * G * math.sin(angle) / (m.p.penalty * m.p.shear_ratio)
     assert abs(a0) < 2.5 * elastic + 1e-9
     assert abs(along() - a0) < 1e-7
+
+
+def test_step_control_cuts_and_grows_back():
+    """Shi's step control: a block moving at 3 m/s would move more than
+    max_displacement_ratio * size (1 mm here) in a 1 ms step, so the step is cut below
+    1 mm / (3 m/s); once the block is slow the step grows back to the largest. advance(T)
+    lands exactly on T whatever the sub-steps. Hitting the base at 3 m/s, the vertices stay
+    within the penalty estimate v sqrt(m / 2P) of the surface (no tunnelling)."""
+    base = box(-5.0, -1.0, 5.0, 0.0)
+    blk = box(-0.5, 0.2, 0.5, 1.2)
+    m = model([base, blk], [True, False], friction=0.6, dt_max=1e-3, max_disp_ratio=0.001,
+              gravity=0.0)
+    m.vel[1, 1] = -3.0
+    m.advance(0.0123)
+    assert m.stats["cuts"] > 0
+    assert m.t == 0.0123
+    assert 3.0 * m.h <= 1e-3 * (1 + 1e-9)
+    m.vel[1] = 0.0
+    m.advance(0.1)
+    assert m.h == 1e-3
+    assert abs(m.t - 0.1123) < 1e-15
+    m.vel[1, 1] = -3.0
+    pen_max = 3.0 * math.sqrt(2400.0 / (2 * m.p.penalty))
+    assert pen_max < m.rng  # the case is inside the penalty method's range
+    lowest = np.inf
+    for _ in range(300):
+        m.advance(1e-3)
+        lowest = min(lowest, m.verts[m.voff[1]:, 1].min())
+    assert -1.2 * pen_max < lowest < 0.0
