@@ -212,7 +212,7 @@ def test_ctrl_c_finishes_the_log(tmp_path) -> None:
     deadline = time.monotonic() + 60
     while not (out / "run.mcap").exists() and time.monotonic() < deadline:
         time.sleep(0.1)
-    time.sleep(5.0)  # set-up (numba may compile) and some windows
+    time.sleep(3.0)  # set-up (numba may compile) and some windows
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err.decode()
