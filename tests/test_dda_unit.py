@@ -190,3 +190,30 @@ def test_block_sparse_solver_matches_direct():
     scale = np.abs(ref).max()
     assert np.abs(it - ref).max() <= 1e-9 * scale
     assert np.abs(dense.reshape(-1, 6) - ref).max() <= 1e-9 * scale
+
+
+def test_settle_then_paper_scene_stays_put():
+    """With dda.settle_s the first step starts with a static relaxation (Shi's dynamic
+    ratio 0) under that step's pressure; the paper scene (caisson on the mound, six cubes,
+    hydrostatic water) then stays put: every block moves less than 1e-5 m and 1e-5 rad over
+    1 s. The caisson's settlement equals its submerged weight over the two corner springs,
+    (W - uplift) / (2 P) (Eq. 21), within 0.5% (the caisson's own elastic shortening under
+    its weight, eps h / 2 with eps ~ rho g h / 2E', adds about 0.25%)."""
+    sc = load_scene("scenarios/paper-caisson.toml", ["dda.settle_s=1.0"])
+    u = DdaUnit()
+    u.setup(sc)
+    w = sc.water
+    p = hydrostatic_pressure(sc.probes.points, w.still_level, w.density, w.gravity)
+    first = u.step(0.0, 0.01, {"pressure": p})["pose"].copy()
+    t = 0.01
+    for _ in range(100):
+        pose = u.step(t, 0.01, {"pressure": p})["pose"]
+        t += 0.01
+    assert np.abs(pose - first).max() < 1e-5
+    c = sc.block_index("caisson")
+    cb = sc.blocks[c]
+    base_y = cb.vertices[:, 1].min()
+    width = np.ptp(cb.vertices[:, 0])
+    uplift = w.density * w.gravity * (w.still_level - base_y) * width
+    settle = (cb.mass * w.gravity - uplift) / (2 * sc.scenario.dda.penalty_N_per_m)
+    assert -pose[c, 1] == pytest.approx(settle, rel=5e-3)

@@ -379,6 +379,21 @@ class DdaModel:
                 self.h = min(self.p.dt_max, self.h * self.p.growth)
         self.t = t_end
 
+    def settle(self, duration: float, dt: float) -> None:
+        """Static relaxation (Shi's dynamic ratio 0: velocities dropped after every step)
+        for `duration` at step `dt`; the blocks end at rest on their supports. The clock and
+        the velocities are reset afterwards; the displacements stay in the pose."""
+        if duration <= 0:
+            return
+        saved = (self.p.velocity_ratio, self.p.dt_max, self.h, self.t)
+        self.p.velocity_ratio, self.p.dt_max, self.h = 0.0, dt, dt
+        try:
+            self.advance(duration)
+        finally:
+            self.p.velocity_ratio, self.p.dt_max = saved[0], saved[1]
+        self.h, self.t = saved[2], saved[3]
+        self.vel[:] = 0.0
+
     # ---------------------------------------------------------------- outputs / state
     def pose(self) -> np.ndarray:
         out = np.zeros((self.nb, 3))

@@ -54,12 +54,15 @@ class DdaUnit:
         self.model: DdaModel | None = None
         self.load: ProbeLoad | None = None
         self.pressure = np.zeros(0)
+        self.settle_pending = False
 
     def setup(self, scene: Scene) -> Ports:
         self.scene = scene
         self.model = model_from_scene(scene)
         self.load = ProbeLoad(scene.probes, self.model.voff)
         self.pressure = np.zeros(scene.probes.count)
+        # Static relaxation, if asked for, runs at the first step under its pressure.
+        self.settle_pending = scene.scenario.dda.settle_s > 0
         return Ports(
             inputs=(Port(PRESSURE, (scene.probes.count,), "Pa",
                          "gauge pressure at the probe points (Eq. 22-23)"),),
@@ -91,6 +94,11 @@ class DdaUnit:
             m.load_fn = None
         m.t = float(t)
         try:
+            if self.settle_pending:
+                assert self.scene is not None
+                s = self.scene.scenario.dda
+                m.settle(s.settle_s, s.settle_step_s)
+                self.settle_pending = False
             m.advance(float(dt))
         except StepFailed as exc:
             raise UnitError("dda", str(exc)) from None
@@ -110,12 +118,14 @@ class DdaUnit:
         return v0 + self.load.t[:, None] * (v1 - v0)
 
     def save(self) -> bytes:
-        return pickle.dumps({"model": self._need().save(), "pressure": self.pressure})
+        return pickle.dumps({"model": self._need().save(), "pressure": self.pressure,
+                             "settle_pending": self.settle_pending})
 
     def restore(self, state: bytes) -> None:
         d = pickle.loads(state)
         self._need().restore(d["model"])
         self.pressure = d["pressure"].copy()
+        self.settle_pending = d["settle_pending"]
 
     def close(self) -> None:
         self.model = None

@@ -42,3 +42,12 @@ class DdaSettings(BaseModel):
     velocity_ratio: float = Field(
         1.0, ge=0, le=1.0, description="Shi's dynamic ratio: 1 fully dynamic, 0 static relaxation"
     )
+    settle_s: float = Field(
+        0.0, ge=0, le=100.0,
+        description="static relaxation before the first step, under that step's pressure "
+        "(velocities zeroed each step: Shi's dynamic ratio 0), so the blocks start at rest "
+        "on their supports; 0: start as built",
+    )
+    settle_step_s: float = Field(
+        0.05, gt=0, le=1.0, description="time step of the static relaxation, s"
+    )
