@@ -17,6 +17,7 @@ from services.dda.loads import (
 )
 from services.dda.testing import box, scene
 from services.dda.unit import DdaUnit
+from services.protocol.unit import Unit
 from services.scene import load_scene
 from services.scene.shapes import unit_section
 
@@ -100,6 +101,7 @@ def test_unit_ports_and_pose():
     """setup/step follow the Unit contract: ports, pose rows for all blocks, fixed rows zero."""
     sc = _paper()
     u = DdaUnit()
+    assert isinstance(u, Unit)
     ports = u.setup(sc)
     assert ports.inputs[0].name == "pressure" and ports.inputs[0].shape == (sc.probes.count,)
     assert ports.outputs[0].name == "pose" and ports.outputs[0].shape == (sc.n_blocks, 3)
