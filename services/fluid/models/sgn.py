@@ -19,8 +19,10 @@ The bed slope and curvature in the dispersive operator come from the bed smoothe
 fluid.bed_smoothing_depths (SGN assumes a smooth bed; kinks must not give a grid-dependent
 b_xx). Dispersion is off in dry or very shallow cells (h < 1e-3 d) and where the wave breaks:
 onset where |zeta_t| > gamma sqrt(g h) (Kazolea et al. 2014) or the crest exceeds kappa times
-the local still depth (Tonelli & Petti 2009), end below half of both; the wall pressure is
-then hydrostatic (the model's own pressure there).
+the local still depth (Tonelli & Petti 2009), end below half of both; the dispersive term
+fades out/in over fluid.breaking_ramp_s on the flagged cells and two cells around them. The
+wall pressure is hydrostatic (the model's own pressure there) while any cell within half a
+depth of the wall is not fully dispersive.
 
 Boundaries: seaward, by fluid.inlet: "extend" (default) starts the grid seaward of x = 0 so
 that the whole initial wave is inside at t = 0 (the paper puts the crest on the inlet and
