@@ -13,8 +13,9 @@ Two measures, both printed:
 The CPU time of the MCAP writer process is printed too: it is free when a core is idle and
 is paid by the solvers when every core is busy (the differential figure then shows it).
 
-Usage: .venv/bin/python bench/overhead.py [--duration S] [--toy] [--inprocess-log]
-(default: the whole 30 s paper run, serial one-way, about a minute)
+Usage: .venv/bin/python bench/overhead.py [--duration S] [--repeats N] [--toy] [--inprocess-log]
+(default: the whole 30 s paper run, serial one-way, 3 interleaved repeats of the run and of
+the bare loop, the fastest of each kept: about a minute and a half)
 Writes bench/results/overhead.json. Never fails on time."""
 
 from __future__ import annotations
@@ -95,6 +96,25 @@ def bare_loop(scene, toy: bool) -> tuple[float, float, int]:
     return wall, steps, n - 1
 
 
+def full_run(scene, args) -> dict:
+    """The coupled run with the MCAP logger; the per-window accounting of the runner."""
+    import resource
+
+    with tempfile.TemporaryDirectory() as tmp:
+        fluid, dda = units(args.toy)
+        win = Windows()
+        log = McapLogger(Path(tmp) / "run.mcap", background=not args.inprocess_log)
+        ch0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t_all = time.perf_counter()
+        out = run_coupled(scene, fluid, dda, [log, win])
+        t_all = time.perf_counter() - t_all
+        ch1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        size = (Path(tmp) / "run.mcap").stat().st_size
+    return {"out": out, "failure": out.failure, "win": win, "t_all": t_all, "size": size,
+            "writer_cpu": (ch1.ru_utime + ch1.ru_stime) - (ch0.ru_utime + ch0.ru_stime),
+            "loop_wall": win.t1 - win.t0, "n_loop": len(win.orch) - 1}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=None,
@@ -102,6 +122,8 @@ def main() -> int:
     ap.add_argument("--toy", action="store_true", help="toy units (orchestrator.testing)")
     ap.add_argument("--inprocess-log", action="store_true",
                     help="encode and write the MCAP in the orchestrator's process")
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="interleaved repeats of run and bare loop; the fastest of each counts")
     ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "overhead.json"))
     args = ap.parse_args()
     overrides = ['coupling.scheme="serial"', 'fluid.model="sgn"']
@@ -110,26 +132,18 @@ def main() -> int:
     scene = load_scene(ROOT / "scenarios" / "paper-caisson.toml", overrides)
     cs = scene.scenario.coupling
 
-    with tempfile.TemporaryDirectory() as tmp:
-        fluid, dda = units(args.toy)
-        win = Windows()
-        log = McapLogger(Path(tmp) / "run.mcap", background=not args.inprocess_log)
-        import resource
-
-        ch0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-        t_all = time.perf_counter()
-        out = run_coupled(scene, fluid, dda, [log, win])
-        t_all = time.perf_counter() - t_all
-        ch1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-        writer_cpu = (ch1.ru_utime + ch1.ru_stime) - (ch0.ru_utime + ch0.ru_stime)
-        size = (Path(tmp) / "run.mcap").stat().st_size
-    if out.failure is not None:
-        print(f"run failed: {out.failure}", file=sys.stderr)
-        return 1
-    n_loop = len(win.orch) - 1  # windows 1..n-1, timed by the loop's clock
-    loop_wall = win.t1 - win.t0
+    fulls, bares = [], []
+    for _ in range(args.repeats):  # interleaved, so both see the same machine load
+        fulls.append(full_run(scene, args))
+        if fulls[-1]["failure"] is not None:
+            print(f"run failed: {fulls[-1]['failure']}", file=sys.stderr)
+            return 1
+        bares.append(bare_loop(scene, args.toy))
+    best = min(fulls, key=lambda r: r["loop_wall"])  # the least disturbed of the repeats
+    win, loop_wall, n_loop = best["win"], best["loop_wall"], best["n_loop"]
+    bare_wall, bare_steps, bare_n = min(bares)
     orch = np.array(win.orch[1:])
-    bare_wall, bare_steps, bare_n = bare_loop(scene, args.toy)
+    t_all, writer_cpu, size = best["t_all"], best["writer_cpu"], best["size"]
 
     accounted_us = float(orch.mean() * 1e6)
     per_window_wall_us = loop_wall / n_loop * 1e6
@@ -154,6 +168,9 @@ def main() -> int:
         "overhead_differential_us_per_window": diff_us,
         "overhead_differential_share": diff_us / per_window_wall_us,
         "writer_process_cpu_us_per_window": writer_cpu / len(win.orch) * 1e6,
+        "repeats": args.repeats,
+        "loop_wall_s_each_repeat": [r["loop_wall"] for r in fulls],
+        "bare_wall_s_each_repeat": [b[0] for b in bares],
         "run_wall_s": t_all,
         "setup_and_start_s": t_all - loop_wall,
         "aim": {"share": 0.10, "us_per_window": 100.0},

@@ -103,10 +103,11 @@ class McapEncoder:
             self._chan[topic] = self._w.register_channel(topic=topic, message_encoding="json",
                                                          schema_id=ids[name])
 
-    def _emit(self, topic: str, t: float, payload: dict) -> None:
+    def _emit(self, topic: str, t: float, payload: dict | str) -> None:
         tn = ns(t)
+        text = payload if isinstance(payload, str) else _dumps(payload)
         self._w.add_message(self._chan[topic], log_time=tn, publish_time=tn,
-                            data=_dumps(payload).encode(), sequence=self._seq)
+                            data=text.encode(), sequence=self._seq)
         self._seq += 1
 
     def scene(self, msg: dict) -> None:
@@ -123,6 +124,28 @@ class McapEncoder:
         fixed.append(_entity(0.0, "still-water", np.array([[min(xs), lvl], [max(xs), lvl]]),
                              (0.2, 0.4, 0.9), loop=False, thickness=0.05))
         self._emit("/scene/geometry", 0.0, {"deletions": [], "entities": fixed})
+
+    def _blocks_json(self, t: float, pose: np.ndarray) -> str:
+        """The movable blocks' SceneUpdate as JSON text, from per-block templates (the same
+        text _entity + json would give, several times faster: only the points change)."""
+        tn = ns(t)
+        stamp = _dumps({"sec": tn // 10**9, "nsec": tn % 10**9})
+        if not hasattr(self, "_templates"):
+            self._templates = []
+            for _i, v, _cen, color, name in self._blocks:
+                ent = _entity(0.0, name, v, color)
+                ent["lines"][0]["points"] = "@POINTS@"
+                ent["timestamp"] = "@STAMP@"
+                head, rest = _dumps(ent).split('"@STAMP@"')
+                mid, tail = rest.split('"@POINTS@"')
+                self._templates.append((head, mid, tail))
+        parts = []
+        for (i, v, cen, _color, _name), (head, mid, tail) in zip(
+                self._blocks, self._templates, strict=True):
+            pts = placed(v, cen, pose[i]).tolist()
+            pj = ",".join([f'{{"x":{x!r},"y":0.0,"z":{y!r}}}' for x, y in pts])
+            parts.append(f"{head}{stamp}{mid}[{pj}]{tail}")
+        return '{"deletions":[],"entities":[' + ",".join(parts) + "]}"
 
     def window(self, rec: WindowRecord) -> None:
         t = rec.t_end
@@ -141,9 +164,7 @@ class McapEncoder:
                 "shear_force": np.asarray(c["shear_force"]).tolist(),
                 "state": np.asarray(c["state"]).astype(int).tolist()})
         if k % self.blocks_every == 0:
-            ents = [_entity(t, name, placed(v, cen, rec.pose[i]), color)
-                    for i, v, cen, color, name in self._blocks]
-            self._emit("/dda/blocks", t, {"deletions": [], "entities": ents})
+            self._emit("/dda/blocks", t, self._blocks_json(t, rec.pose))
         w = rec.wall
         self._emit("/coupling/window", t, {
             "window": k, "t": t, "t_start": rec.t, "dt": rec.dt,
