@@ -61,6 +61,12 @@ def draw_all(run: RunData, out: Path) -> list[Path]:
         y = pts[face, 1]
         order = np.argsort(y)
         fig, ax = plt.subplots(figsize=(5, 6))
+        dt = float(sc["window_s"])
+        for off, style in ((-0.5, ":"), (-0.25, "--")):
+            j = k + round(off / dt)
+            if 0 <= j < run.n_windows:
+                ax.plot(run.pressure[j, face][order] / 1e3, y[order], style, lw=1,
+                        label=f"t = {t[j]:.2f} s")
         ax.plot(run.pressure[k, face][order] / 1e3, y[order], "o-", ms=3,
                 label=f"t = {t[k]:.2f} s (peak force)")
         import tomllib
