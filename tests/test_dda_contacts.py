@@ -19,7 +19,9 @@ G = 9.81
 def test_stack_of_five_at_rest():
     """Five blocks stacked on a fixed base (Shi 1992's static-stability check): after the
     penalty springs have taken the weight, drift < 1e-4 m over 10 s and no open-close
-    chatter (no contact changes state once settled)."""
+    chatter (no contact changes state once settled). The stacked corners meet corner to
+    corner: each vertex-vertex pair gives exactly one vertex-edge contact (Shi's entrance
+    rule), two per joint."""
     base = box(-3.0, -1.0, 3.0, 0.0)
     blocks = [box(-0.5, 0.5 * k, 0.5, 0.5 * (k + 1)) for k in range(5)]
     m = model([base, *blocks], [True] + [False] * 5, friction=0.6, dt_max=1e-3)
@@ -42,6 +44,7 @@ def test_stack_of_five_at_rest():
         sel = (cs["blocks"][:, 0] == k + 1) & (cs["blocks"][:, 1] == k) | (
             (cs["blocks"][:, 0] == k) & (cs["blocks"][:, 1] == k + 1))
         assert cs["normal_force"][sel].sum() == pytest.approx((5 - k) * w, rel=1e-3)
+        assert sel.sum() == 2
 
 
 def _bonded(load: str, factor: float):
