@@ -44,7 +44,7 @@ def test_ports_and_outputs(model):
     unit.close()
 
 
-def test_model_none_uses_scenario_and_auto_choice():
+def test_model_none_uses_scenario_and_auto_choice(monkeypatch):
     """`auto` picks the cheapest valid model: analytic for a non-breaking wave on a wall,
     SGN for the paper scene (the wave breaks at the wall over the berm: H/d_w = 0.86) and
     for run-up on a beach, OpenFOAM for a wave plunging on a beach (Grilli et al. 1997)."""
@@ -57,9 +57,13 @@ def test_model_none_uses_scenario_and_auto_choice():
     unit = FluidUnit()
     assert unit.setup(_scene("wall-flat", 'fluid.model="auto"')).info["model"] == "analytic"
     assert FluidUnit(None).setup(_scene("flat-channel")).info["model"] == "sgn"
+    # Where OpenFOAM is not installed, the unit says so naming fluid.model.
+    import services.fluid.models.openfoam.run as foam_run
+
+    monkeypatch.setattr(foam_run, "unavailable_reason", lambda: "interFoam not found")
     with pytest.raises(ScenarioError) as err:
         FluidUnit("auto").setup(plunging)
-    assert err.value.key == "fluid.model" and "not available yet" in str(err.value)
+    assert err.value.key == "fluid.model" and "interFoam not found" in str(err.value)
 
 
 def test_outside_validity_refused_unless_proceed():

@@ -101,3 +101,14 @@ def test_hydrostatic_wall_pressure_and_solitary_run_up(tmp_path: Path) -> None:
         assert np.array_equal(model.probe_pressure(), saved[1])
     finally:
         model.close()
+
+
+def test_openfoam_is_one_way_only() -> None:
+    """The OpenFOAM mesh does not follow the caisson: two-way coupling is refused clearly."""
+    from services.fluid.unit import FluidUnit
+    from services.scene.errors import ScenarioError
+
+    scene = load_scene(ROOT / "scenarios/wall-flat.toml", ['coupling.mode="two-way"'])
+    with pytest.raises(ScenarioError) as err:
+        FluidUnit("openfoam").setup(scene)
+    assert err.value.key == "coupling.mode" and "one-way" in str(err.value)

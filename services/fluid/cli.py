@@ -1,4 +1,4 @@
-"""`cosim fluid SCENARIO [--model analytic|sgn] [--plot FILE.png] [--set KEY=VALUE ...]`.
+"""`cosim fluid SCENARIO [--model analytic|sgn|openfoam] [--plot FILE.png] [--set KEY=VALUE ...]`.
 
 Runs the fluid unit alone against the fixed structure for coupling.duration_s, in windows of
 coupling.window_s, and prints the peak wall pressure, the peak horizontal force per metre on
@@ -12,7 +12,7 @@ import argparse
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario TOML file")
-    parser.add_argument("--model", choices=["auto", "analytic", "sgn"], default=None,
+    parser.add_argument("--model", choices=["auto", "analytic", "sgn", "openfoam"], default=None,
                         help="fluid model (default: the scenario's fluid.model)")
     parser.add_argument("--plot", metavar="FILE.png", default=None,
                         help="draw the surface elevation at the gauges over time")

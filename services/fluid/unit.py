@@ -21,6 +21,7 @@ from services.scene.errors import ScenarioError
 from services.scene.model import Scene
 
 REDUCED = ("analytic", "sgn")
+MODELS = (*REDUCED, "openfoam")
 
 
 def _model_class(name: str):
@@ -28,6 +29,10 @@ def _model_class(name: str):
         from services.fluid.models.analytic import AnalyticModel
 
         return AnalyticModel
+    if name == "openfoam":
+        from services.fluid.models.openfoam.model import OpenFoamModel
+
+        return OpenFoamModel
     from services.fluid.models.sgn import SGNModel
 
     return SGNModel
@@ -46,15 +51,9 @@ class FluidUnit:
         name = self.requested or scene.scenario.fluid.model
         if name == "auto":
             name = choose_model(scene)
-        if name == "openfoam":
-            raise ScenarioError(
-                "fluid.model",
-                "this scene needs the OpenFOAM (VOF) model, which is not available yet (a "
-                "later issue); the reduced models are 'analytic' and 'sgn' (set "
-                "fluid.proceed_outside_validity = true to run one of them anyway)")
-        if name not in REDUCED:
+        if name not in MODELS:
             raise ScenarioError("fluid.model", f"got {name!r}; expected one of "
-                                f"auto, {', '.join(REDUCED)}")
+                                f"auto, {', '.join(MODELS)}")
         check_model(name, scene)
         self.two_way = scene.scenario.coupling.mode == "two-way"
         self.impl = _model_class(name)(scene, two_way=self.two_way)
@@ -105,8 +104,11 @@ class FluidUnit:
     def outputs(self) -> dict[str, np.ndarray]:
         impl = self._require()
         gx = self.scene.gauges.x
+        # A model that samples every probe itself (OpenFOAM: the caisson's front and crest)
+        # gives them directly; the 1D models give a wall profile that the layout spreads.
+        probe = getattr(impl, "probe_pressure", None)
         return {
-            PRESSURE: self.layout.assemble(impl.wall_pressure),
+            PRESSURE: probe() if probe is not None else self.layout.assemble(impl.wall_pressure),
             ETA: np.asarray(impl.eta_at(gx), dtype=float).reshape(len(gx)),
             VELOCITY: np.asarray(impl.velocity_at(gx), dtype=float).reshape(len(gx), 2),
         }
@@ -124,4 +126,7 @@ class FluidUnit:
         impl.set_state(data["state"])
 
     def close(self) -> None:
+        close = getattr(self.impl, "close", None)
+        if close is not None:
+            close()
         self.impl = None

@@ -74,3 +74,11 @@ class FluidSettings(BaseModel):
     limiter: Literal["minmod", "vanalbada", "mc"] = Field(
         "mc", description="slope limiter of the MUSCL reconstruction"
     )
+    # --- openfoam (interFoam VOF) ---
+    openfoam_cell_height_m: float | None = Field(
+        None, gt=0, description="vertical cell size of the OpenFOAM mesh, m (None: half of "
+        "cell_size_m, which is the horizontal size)",
+    )
+    openfoam_case_dir: str = Field(
+        "", description="where the OpenFOAM case is written (empty: <output.dir>/openfoam-case)"
+    )

@@ -169,9 +169,9 @@ def write_settings(case: Path, scene: Scene, end_time: float, window: float, *,
         "application": "interFoam", "startFrom": "startTime", "startTime": 0,
         "stopAt": "endTime", "endTime": end_time, "deltaT": min(1e-3, window / 10),
         "writeControl": "adjustableRunTime", "writeInterval": end_time, "purgeWrite": 0,
-        "writeFormat": "ascii", "writePrecision": 8, "writeCompression": "off",
-        "timeFormat": "general", "timePrecision": 10, "runTimeModifiable": "no",
-        "adjustTimeStep": "yes", "maxCo": max_courant, "maxAlphaCo": max_courant,
+        "writeFormat": "ascii", "writePrecision": 8, "writeCompression": False,
+        "timeFormat": "general", "timePrecision": 10, "runTimeModifiable": False,
+        "adjustTimeStep": True, "maxCo": max_courant, "maxAlphaCo": max_courant,
         "maxDeltaT": window, "functions": functions,
     })
     _write(case / "system" / "fvSchemes", "dictionary", "fvSchemes", {
@@ -190,7 +190,7 @@ def write_settings(case: Path, scene: Scene, end_time: float, window: float, *,
     _write(case / "system" / "fvSolution", "dictionary", "fvSolution", {
         "solvers": {
             '"alpha.water.*"': {"nAlphaCorr": 2, "nAlphaSubCycles": 1, "cAlpha": 1,
-                                "MULESCorr": "yes", "nLimiterIter": 5,
+                                "MULESCorr": True, "nLimiterIter": 5,
                                 "solver": "smoothSolver", "smoother": "symGaussSeidel",
                                 "tolerance": 1e-8, "relTol": 0},
             '"pcorr.*"': {"solver": "PCG", "preconditioner": "DIC", "tolerance": 1e-5,
@@ -202,7 +202,7 @@ def write_settings(case: Path, scene: Scene, end_time: float, window: float, *,
             '"U.*"': {"solver": "smoothSolver", "smoother": "symGaussSeidel",
                       "tolerance": 1e-6, "relTol": 0},
         },
-        "PIMPLE": {"momentumPredictor": "no", "nOuterCorrectors": 1, "nCorrectors": 3,
+        "PIMPLE": {"momentumPredictor": False, "nOuterCorrectors": 1, "nCorrectors": 3,
                    "nNonOrthogonalCorrectors": 1},
         "relaxationFactors": {"equations": {'".*"': 1}},
     })
@@ -244,7 +244,7 @@ def write_porosity(case: Path, scene: Scene, zone_cells: np.ndarray) -> None:
     d, f = forchheimer_coefficients(scene)
     _write(case / "constant" / "fvOptions", "dictionary", "fvOptions", {
         "porousArmour": {
-            "type": "explicitPorositySource", "active": "yes",
+            "type": "explicitPorositySource", "active": True,
             "explicitPorositySourceCoeffs": {
                 "selectionMode": "cellZone", "cellZone": "porous", "type": "DarcyForchheimer",
                 "DarcyForchheimerCoeffs": {

@@ -19,6 +19,8 @@ from services.scene.model import Scene
 
 
 def case_directory(scene: Scene) -> Path:
+    if scene.scenario.fluid.openfoam_case_dir:
+        return Path(scene.scenario.fluid.openfoam_case_dir)
     out = scene.scenario.output.dir or f"out/{scene.name}"
     return Path(out) / "openfoam-case"
 
@@ -34,7 +36,9 @@ class OpenFoamModel:
                                 "model for two-way coupling")
         sc = scene.scenario
         dx = sc.fluid.cell_size_m
-        dy = cell_height if cell_height is not None else dx / 2
+        if cell_height is None:
+            cell_height = sc.fluid.openfoam_cell_height_m or dx / 2
+        dy = cell_height
         try:
             self.run = OpenFoamRun(scene, case_dir or case_directory(scene), dx, dy,
                                    sc.coupling.window_s, sc.coupling.duration_s,
