@@ -111,4 +111,10 @@ def test_openfoam_is_one_way_only() -> None:
     scene = load_scene(ROOT / "scenarios/wall-flat.toml", ['coupling.mode="two-way"'])
     with pytest.raises(ScenarioError) as err:
         FluidUnit("openfoam").setup(scene)
+    assert err.value.key == "fluid.model" and "two-way coupling" in str(err.value)
+    # Even when told to proceed, the model itself refuses to pretend its mesh moves.
+    scene = load_scene(ROOT / "scenarios/wall-flat.toml", ['coupling.mode="two-way"',
+                                                           "fluid.proceed_outside_validity=true"])
+    with pytest.raises(ScenarioError) as err:
+        FluidUnit("openfoam").setup(scene)
     assert err.value.key == "coupling.mode" and "one-way" in str(err.value)
