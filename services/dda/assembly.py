@@ -176,7 +176,28 @@ def assemble_bsr(kd, gn, gs, ann, ass, asn, bv, be, midx):
                 n += 1
     keys = keys[:n]
     src = src[:n]
-    order = np.argsort(keys, kind="mergesort")
+    # Bucket the entries by block row, then sort each (short) row by column: O(n).
+    count = np.zeros(nm + 1, np.int64)
+    for a in range(n):
+        count[keys[a] // nm + 1] += 1
+    for r in range(nm):
+        count[r + 1] += count[r]
+    fill = count[:-1].copy()
+    order = np.empty(n, np.int64)
+    for a in range(n):
+        r = keys[a] // nm
+        order[fill[r]] = a
+        fill[r] += 1
+    for r in range(nm):
+        lo, hi = count[r], count[r + 1]
+        for a in range(lo + 1, hi):  # insertion sort by key, stable
+            o = order[a]
+            k = keys[o]
+            b = a - 1
+            while b >= lo and keys[order[b]] > k:
+                order[b + 1] = order[b]
+                b -= 1
+            order[b + 1] = o
     nblk = 0
     last = -1
     for a in range(n):

@@ -129,6 +129,40 @@ def judge_contacts(state, sgn, bond, d, dsi, ds0, ell, kn, ks, mu, coh, ten, eps
     return new, nsgn, changed
 
 
+@nb.njit(cache=True)
+def transfer_history(key, hit, hkey, hstate, hsgn, hbond, vblock, voff, nv, state, sgn, bond,
+                     ds0):
+    """For each new contact (vertex v, edge e) whose vertex had a closed contact with an edge
+    adjacent to e (of the same block) that is no longer detected, take over that contact's
+    state, slip direction and bond, with an unstretched shear spring. Keys (v nv + e) of both
+    lists are sorted."""
+    nh = hkey.shape[0]
+    for c in range(key.shape[0]):
+        if hit[c]:
+            continue
+        v = key[c] // nv
+        e = key[c] % nv
+        q = np.searchsorted(hkey, v * nv)
+        if q >= nh or hkey[q] // nv != v:
+            continue
+        b = vblock[e]
+        n0 = voff[b]
+        nb_ = voff[b + 1] - n0
+        prev_e = n0 + (e - n0 - 1) % nb_
+        next_e = n0 + (e - n0 + 1) % nb_
+        while q < nh and hkey[q] // nv == v:
+            he = hkey[q] % nv
+            if he == prev_e or he == next_e:
+                k = np.searchsorted(key, hkey[q])
+                if not (k < key.shape[0] and key[k] == hkey[q]):
+                    state[c] = hstate[q]
+                    sgn[c] = hsgn[q]
+                    bond[c] = hbond[q]
+                    ds0[c] = 0.0
+                    break
+            q += 1
+
+
 class StepFailed(RuntimeError):
     """The sub-step could not be made to converge above the smallest time step."""
 
@@ -225,30 +259,8 @@ class DdaModel:
     def _transfer(self, key, hit, state, sgn, bond, ds0) -> None:
         """A vertex that slid across a vertex of the other block onto the adjacent edge keeps
         its contact state, slip direction and bond (the shear spring restarts unstretched)."""
-        nv = self.verts.shape[0]
-        hv, he = np.divmod(self.hkey, nv)
-        new = np.flatnonzero(~hit & np.isin(key // nv, hv))
-        if new.size == 0:
-            return
-        current = set(key.tolist())
-        for c in new:
-            v, e = divmod(int(key[c]), nv)
-            lo = np.searchsorted(hv, v)
-            hi = np.searchsorted(hv, v, side="right")
-            if lo == hi:
-                continue
-            b = self.vblock[e]
-            n0, n1 = self.voff[b], self.voff[b + 1]
-            nb_ = n1 - n0
-            prev_e = n0 + (e - n0 - 1) % nb_
-            next_e = n0 + (e - n0 + 1) % nb_
-            for q in range(lo, hi):
-                if he[q] in (prev_e, next_e) and int(self.hkey[q]) not in current:
-                    state[c] = self.hstate[q]
-                    sgn[c] = self.hsgn[q]
-                    bond[c] = self.hbond[q]
-                    ds0[c] = 0.0
-                    break
+        transfer_history(key, hit, self.hkey, self.hstate, self.hsgn, self.hbond,
+                         self.vblock, self.voff, self.verts.shape[0], state, sgn, bond, ds0)
 
     # ---------------------------------------------------------------- one sub-step
     def _block_terms(self, h: float):
