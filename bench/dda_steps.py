@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -113,8 +114,9 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="shorter runs")
     args = ap.parse_args()
     out: dict = {"machine": platform.processor() or platform.machine(),
-                 "python": platform.python_version(), "paper_scene": [], "brick_wall": [],
-                 "loose_pile": []}
+                 "python": platform.python_version(), "cpus": os.cpu_count(),
+                 "load_average_at_start": os.getloadavg(), "paper_scene": [],
+                 "brick_wall": [], "loose_pile": []}
     dur = 5.0 if args.quick else 30.0
     for shape in ("cube", "tetrapod", "accropod"):
         r = paper_scene(dur, shape)
@@ -145,6 +147,9 @@ def main() -> None:
               f"({a['iterations_per_step']:.2f} it/step); after {settle:g} s "
               f"{b['ms_per_step']:8.3f} ms/step ({b['iterations_per_step']:.2f} it/step, "
               f"{r['contacts']} contacts)", flush=True)
+    out["load_average_at_end"] = os.getloadavg()
+    print(f"load average (1 min) at start {out['load_average_at_start'][0]:.2f}, at end "
+          f"{out['load_average_at_end'][0]:.2f} on {os.cpu_count()} cores")
     out["ntdda_reference_ms_per_step"] = {"19": 0.061, "211": 2.7, "821": 45.0, "1621": 189.0}
     path = ROOT / "bench/results/dda_steps.json"
     path.parent.mkdir(parents=True, exist_ok=True)
