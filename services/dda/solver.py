@@ -96,7 +96,7 @@ def judge_contacts(state, sgn, bond, d, dsi, ds0, ell, kn, ks, mu, coh, ten, eps
     """One open-close judgement (Shi 1992): open -> locked when the vertex penetrates by more
     than eps; closed -> open when the normal spring pulls beyond the tension cut-off
     (sigma_t l for a bonded contact, else 0); locked -> sliding when the shear spring force
-    exceeds Mohr-Coulomb mu N + c l (plus a hysteresis ks eps); sliding -> locked when the
+    exceeds Mohr-Coulomb mu N + c l; sliding -> locked when the
     spring-slider stretch falls below the capacity (the slip would reverse). Bonds broken in
     tension or shear are cleared in `bond` (in place). Returns (state, sgn, n_changed)."""
     m = state.shape[0]
@@ -118,7 +118,7 @@ def judge_contacts(state, sgn, bond, d, dsi, ds0, ell, kn, ks, mu, coh, ten, eps
                 cap = mu * normal + (coh * ell[c] if bond[c] else 0.0)
                 tot = ds0[c] + dsi[c]
                 if st == LOCK:
-                    if abs(ks * tot) > cap + ks * eps:
+                    if abs(ks * tot) > cap:
                         new[c] = SLIDE
                         nsgn[c] = 1 if tot > 0.0 else -1
                         bond[c] = False
