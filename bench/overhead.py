@@ -10,8 +10,9 @@ Two measures, both printed:
   fluid.step and dda.step (no guards, no records, no logging), per window. It also catches
   slow-downs inside the units caused by the orchestrator (cache, CPU shared with the MCAP
   writer process), but carries the run-to-run noise of the units' own cost.
-The CPU time of the MCAP writer process is printed too: it is free when a core is idle and
-is paid by the solvers when every core is busy (the differential figure then shows it).
+The CPU time of the MCAP writer process is printed too. It runs at SCHED_IDLE: on an idle
+core it costs the run nothing; when every core is busy it falls behind and drains its queue
+after the last window (the end-of-run time, counted in the share "with finish").
 
 Usage: .venv/bin/python bench/overhead.py [--duration S] [--repeats N] [--toy] [--inprocess-log]
 (default: the whole 30 s paper run, serial one-way, 3 interleaved repeats of the run and of
@@ -107,12 +108,14 @@ def full_run(scene, args) -> dict:
         ch0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t_all = time.perf_counter()
         out = run_coupled(scene, fluid, dda, [log, win])
-        t_all = time.perf_counter() - t_all
+        t_end = time.perf_counter()
+        t_all = t_end - t_all
         ch1 = resource.getrusage(resource.RUSAGE_CHILDREN)
         size = (Path(tmp) / "run.mcap").stat().st_size
     return {"out": out, "failure": out.failure, "win": win, "t_all": t_all, "size": size,
             "writer_cpu": (ch1.ru_utime + ch1.ru_stime) - (ch0.ru_utime + ch0.ru_stime),
-            "loop_wall": win.t1 - win.t0, "n_loop": len(win.orch) - 1}
+            "loop_wall": win.t1 - win.t0, "n_loop": len(win.orch) - 1,
+            "finish_s": t_end - win.t1}
 
 
 def main() -> int:
@@ -172,7 +175,10 @@ def main() -> int:
         "loop_wall_s_each_repeat": [r["loop_wall"] for r in fulls],
         "bare_wall_s_each_repeat": [b[0] for b in bares],
         "run_wall_s": t_all,
-        "setup_and_start_s": t_all - loop_wall,
+        "setup_and_start_s": t_all - loop_wall - best["finish_s"],
+        "finish_s": best["finish_s"],
+        "overhead_with_finish_share": (float(orch.sum()) + best["finish_s"]) / (
+            loop_wall + best["finish_s"]),
         "aim": {"share": 0.10, "us_per_window": 100.0},
         "machine": {"python": platform.python_version(), "cpu": platform.processor() or
                     platform.machine(), "cores": __import__("os").cpu_count(),
@@ -190,6 +196,8 @@ def main() -> int:
           f"{100 * res['overhead_accounted_share']:.2f}% of wall time")
     print(f"overhead (vs bare)    {diff_us:10.1f} us/window, "
           f"{100 * res['overhead_differential_share']:.2f}% of wall time")
+    print(f"end of run            {res['finish_s']:10.3f} s (the writer drains its queue); "
+          f"overhead with it {100 * res['overhead_with_finish_share']:.2f}% of wall time")
     print(f"MCAP writer process   {res['writer_process_cpu_us_per_window']:10.1f} us CPU/window "
           f"(on the other core when one is free); load average "
           f"{res['machine']['load_average_1min_after']:.2f}")

@@ -174,10 +174,13 @@ def _read_exact(f, n: int) -> bytes | None:
 
 def main(argv: list[str]) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        os.nice(5)  # background work: let the solvers have the CPU first
-    except OSError:
-        pass
+    try:  # background work: run only on an otherwise idle core, never preempt the solvers
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):
+        try:
+            os.nice(19)
+        except OSError:
+            pass
     from orchestrator.observers.mcap_log import McapEncoder
 
     path, every = Path(argv[0]), int(argv[1])
