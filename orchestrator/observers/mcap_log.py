@@ -5,13 +5,13 @@ loops (x -> x, y -> z, so Foxglove's 3D panel shows the section upright).
 The file is finished by `finish()`, which the runner calls however the run ends; a window is
 written only once it is accepted, so the file holds exactly the completed windows.
 
-By default the encoding and writing run in a child process (`mcap_writer`), fed with pickled
-window records through a pipe: the orchestrator's cost per window is a pickle and a pipe
-write, and JSON encoding and zstd run on the other core. Frames are handed over in batches
-(64 KiB or 0.25 s) without ever waiting for the writer during the run; `finish()` hands over
-the rest and waits. The child ignores Ctrl-C and, should the orchestrator be killed outright
-without calling `finish()`, finishes the file on its own at end of input (then holding the
-windows handed over, all but the last 0.25 s at most).
+By default the encoding and writing run in a child process (`mcap_writer`), fed with packed
+window records through a pipe: the orchestrator's cost per window is a pickle and, now and
+then, a pipe write; JSON encoding and zstd run at idle priority on another core. Frames are
+handed over in batches (64 KiB or 0.25 s) without waiting for the writer (up to 64 MiB queued);
+`finish()` hands over the rest and waits. The child ignores Ctrl-C and, should the
+orchestrator be killed outright (SIGKILL) without calling `finish()`, finishes the file on its
+own at end of input, holding the windows it had been handed.
 """
 
 from __future__ import annotations

@@ -25,6 +25,7 @@ from orchestrator.record import WindowRecord
 HEADER = struct.Struct("<Q")
 BATCH_BYTES = 64 * 1024
 BATCH_S = 0.25
+MAX_QUEUE_BYTES = 64 * 1024 * 1024  # beyond this the run waits for the writer
 _WALL = ("fluid", "dda", "save_restore", "orchestrator")
 _CONTACT = (("points", "<f8"), ("blocks", "<i8"), ("normal_force", "<f8"),
             ("shear_force", "<f8"), ("state", "<i8"))
@@ -113,7 +114,7 @@ class WriterProcess:
         now = time.monotonic()
         if self._queued >= BATCH_BYTES or now - self._last >= BATCH_S:
             self._last = now
-            self._flush(block=False)
+            self._flush(block=self._queued > MAX_QUEUE_BYTES)
 
     def _flush(self, block: bool) -> None:
         q = self._queue
