@@ -199,3 +199,10 @@ def test_replay_new_armour_shape_in_still_water(toys, tmp_path, capsys) -> None:
     arm = np.isin(pr.block, [i for i, b in enumerate(scene.blocks) if b.kind == "armour"])
     still = 1025.0 * 9.81 * np.clip(10.0 - pr.points[arm, 1], 0, None)
     assert np.allclose(rep.pressure[-1, arm], still, rtol=1e-12, atol=1e-9)
+
+
+def test_transports_not_built_yet_are_a_user_error(tmp_path, capsys) -> None:
+    code = main(["run", SCEN, "--out", str(tmp_path), *SHORT, "--set",
+                 'coupling.transport="zmq"'])
+    assert code == 2
+    assert "only 'inproc' is built so far" in capsys.readouterr().err
