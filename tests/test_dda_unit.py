@@ -219,3 +219,21 @@ def test_settle_then_paper_scene_stays_put():
     uplift = w.density * w.gravity * (w.still_level - base_y) * width
     settle = (cb.mass * w.gravity - uplift) / (2 * sc.scenario.dda.penalty_N_per_m)
     assert -pose[c, 1] == pytest.approx(settle, rel=5e-3)
+
+
+def test_save_restore_bit_for_bit_sparse_path():
+    """The block-sparse iterative path (more than 16 movable blocks) restores bit for bit
+    too: 50 sub-steps, save, 50, restore, 50 give identical vertices and velocities."""
+    from services.dda.testing import model
+
+    bricks = [box(c + 0.5 * (r % 2), 0.5 * r, c + 1 + 0.5 * (r % 2), 0.5 * (r + 1))
+              for r in range(4) for c in range(6)]
+    m = model([box(-2, -1, 9, 0), *bricks], [True] + [False] * 24, friction=0.5)
+    m.advance(0.05)
+    blob = m.save()
+    m.advance(0.05)
+    v1, w1 = m.verts.copy(), m.vel.copy()
+    m.restore(blob)
+    m.advance(0.05)
+    assert np.array_equal(m.verts, v1)
+    assert np.array_equal(m.vel, w1)
