@@ -222,3 +222,38 @@ def test_ctrl_c_finishes_the_log(tmp_path) -> None:
     counts = check_run_log(out / "run.mcap")
     assert counts["/dda/pose"] == counts["/coupling/window"] == run.n_windows
     assert json.loads((out / "summary.json").read_text())["status"] == "interrupted"
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_zmq_transport_gives_the_inproc_poses(paper_run, tmp_path) -> None:
+    """The units as ZeroMQ services in their own processes (python -m services.fluid|dda):
+    the same signals cross the sockets, so the poses equal the in-process run's."""
+    import subprocess
+    import sys
+
+    ports = {"fluid": _free_port(), "dda": _free_port()}
+    procs = [subprocess.Popen([sys.executable, "-m", f"services.{name}", "--bind",
+                               f"tcp://127.0.0.1:{port}"], stderr=subprocess.DEVNULL)
+             for name, port in ports.items()]
+    try:
+        out = tmp_path / "zmq"
+        code = main(["run", SCEN, "--out", str(out), "--fluid", "sgn", "--no-progress",
+                     *_sets(["coupling.duration_s=0.3", 'coupling.transport="zmq"',
+                             f'coupling.fluid_endpoint="tcp://127.0.0.1:{ports["fluid"]}"',
+                             f'coupling.dda_endpoint="tcp://127.0.0.1:{ports["dda"]}"'])])
+        assert code == 0
+    finally:
+        for p in procs:
+            p.terminate()
+            p.wait(10)
+    run, ref = read_run(out / "run.mcap"), read_run(paper_run / "run.mcap")
+    assert run.n_windows == 30
+    assert np.abs(run.pose - ref.pose[:30]).max() <= 1e-12
+    assert np.abs(run.pressure - ref.pressure[:30]).max() <= 1e-9

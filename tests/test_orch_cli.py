@@ -203,6 +203,18 @@ def test_replay_new_armour_shape_in_still_water(toys, tmp_path, capsys) -> None:
 
 def test_transports_not_built_yet_are_a_user_error(tmp_path, capsys) -> None:
     code = main(["run", SCEN, "--out", str(tmp_path), *SHORT, "--set",
-                 'coupling.transport="zmq"'])
+                 'coupling.transport="fmu"'])
     assert code == 2
-    assert "only 'inproc' is built so far" in capsys.readouterr().err
+    assert "'inproc' and 'zmq' are built so far" in capsys.readouterr().err
+
+
+def test_zmq_transport_without_a_service_is_a_clear_error(tmp_path, capsys, monkeypatch) -> None:
+    import orchestrator.transports as tr
+
+    monkeypatch.setattr(tr, "PING_S", 0.2)
+    code = main(["run", SCEN, "--out", str(tmp_path), *SHORT, "--set",
+                 'coupling.transport="zmq"', "--set",
+                 'coupling.fluid_endpoint="tcp://127.0.0.1:9"'])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "[coupling.fluid_endpoint]" in err and "is the service running?" in err

@@ -1,7 +1,9 @@
 """Transports: how the orchestrator reaches a unit. Every transport hands back objects that
 follow the Unit contract, so the coupling algorithms never know which one is in use.
 
-`inproc` is built; `fmu` (pythonfmu + fmpy) and `zmq` (REQ/REP service) plug in here."""
+`inproc` (the unit objects in this process) and `zmq` (services.protocol.client.ZmqUnit, a
+REQ client of a unit served by `python -m services.fluid|dda --bind ENDPOINT`) are built;
+`fmu` (pythonfmu + fmpy) plugs in here next."""
 
 from __future__ import annotations
 
@@ -9,7 +11,9 @@ from collections.abc import Callable
 
 from services.protocol.unit import Unit
 from services.scene.errors import ScenarioError
+from services.scene.settings_coupling import CouplingSettings
 
+PING_S = 5.0  # a unit service that does not answer a ping within this is not there
 FluidFactory = Callable[[str | None], Unit]
 DdaFactory = Callable[[], Unit]
 
@@ -17,6 +21,7 @@ DdaFactory = Callable[[], Unit]
 def open_units(
     transport: str, fluid_model: str | None = None,
     fluid_factory: FluidFactory | None = None, dda_factory: DdaFactory | None = None,
+    settings: CouplingSettings | None = None,
 ) -> tuple[Unit, Unit]:
     """(fluid, dda) unit objects for `transport`; factories override the defaults (tests)."""
     if transport == "inproc":
@@ -25,7 +30,23 @@ def open_units(
         fluid = (fluid_factory or inproc.make_fluid)(fluid_model)
         dda = (dda_factory or inproc.make_dda)()
         return fluid, dda
+    if transport == "zmq":
+        from services.protocol.client import ZmqUnit
+        from services.protocol.unit import UnitError
+
+        cs = settings or CouplingSettings()
+        opts = {"model": fluid_model} if fluid_model else {}
+        units = (ZmqUnit(cs.fluid_endpoint, "fluid", timeout_s=cs.timeout_s, options=opts),
+                 ZmqUnit(cs.dda_endpoint, "dda", timeout_s=cs.timeout_s))
+        for unit, key in zip(units, ("fluid_endpoint", "dda_endpoint"), strict=True):
+            try:
+                unit.ping(timeout_s=PING_S)
+            except UnitError as exc:
+                for u in units:
+                    u.close()
+                raise ScenarioError(f"coupling.{key}", str(exc)) from None
+        return units
     raise ScenarioError(
         "coupling.transport",
-        f"got {transport!r}; only 'inproc' is built so far (fmu and zmq come next)",
+        f"got {transport!r}; 'inproc' and 'zmq' are built so far (fmu comes next)",
     )

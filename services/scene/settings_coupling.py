@@ -21,3 +21,12 @@ class CouplingSettings(BaseModel):
     max_iterations: int = Field(50, ge=1, le=1000)
     initial_relaxation: float = Field(0.5, gt=0, le=1)
     transport: Literal["inproc", "fmu", "zmq"] = Field("inproc")
+    fluid_endpoint: str = Field(
+        "tcp://127.0.0.1:5555", description="zmq transport: where the fluid unit service listens"
+    )
+    dda_endpoint: str = Field(
+        "tcp://127.0.0.1:5556", description="zmq transport: where the DDA unit service listens"
+    )
+    timeout_s: float = Field(
+        60.0, gt=0, description="zmq transport: longest wait for a unit's reply to a step, s"
+    )
