@@ -45,6 +45,33 @@ class GuardedUnit:
             self.steps += 1
         return self.check(out)
 
+    @property
+    def can_overlap(self) -> bool:
+        """The unit can be stepped in the background (begin_step/end_step: a remote unit)."""
+        return hasattr(self.unit, "begin_step") and hasattr(self.unit, "end_step")
+
+    def begin_step(self, t: float, dt: float, inputs: Mapping[str, np.ndarray]) -> None:
+        """Start a step without waiting for it (see can_overlap); end_step collects it."""
+        self._t_begin = time.perf_counter()
+        try:
+            self.unit.begin_step(t, dt, inputs)  # type: ignore[attr-defined]
+        except (KeyboardInterrupt, SystemExit):
+            raise
+        except BaseException as exc:
+            raise self._fail(f"step({','.join(self.input_names)})", exc) from exc
+
+    def end_step(self) -> dict[str, np.ndarray]:
+        try:
+            out = self.unit.end_step()  # type: ignore[attr-defined]
+        except (KeyboardInterrupt, SystemExit):
+            raise
+        except BaseException as exc:
+            raise self._fail(f"step({','.join(self.input_names)})", exc) from exc
+        finally:
+            self.step_s += time.perf_counter() - self._t_begin
+            self.steps += 1
+        return self.check(out)
+
     def check(self, out: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Every declared output present, of its shape, finite."""
         res: dict[str, np.ndarray] = {}

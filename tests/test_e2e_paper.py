@@ -232,9 +232,9 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def test_zmq_transport_gives_the_inproc_poses(paper_run, tmp_path) -> None:
-    """The units as ZeroMQ services in their own processes (python -m services.fluid|dda):
-    the same signals cross the sockets, so the poses equal the in-process run's."""
+@pytest.fixture(scope="module")
+def services():
+    """The fluid and DDA units served over ZeroMQ by their own processes."""
     import subprocess
     import sys
 
@@ -242,18 +242,32 @@ def test_zmq_transport_gives_the_inproc_poses(paper_run, tmp_path) -> None:
     procs = [subprocess.Popen([sys.executable, "-m", f"services.{name}", "--bind",
                                f"tcp://127.0.0.1:{port}"], stderr=subprocess.DEVNULL)
              for name, port in ports.items()]
-    try:
-        out = tmp_path / "zmq"
-        code = main(["run", SCEN, "--out", str(out), "--fluid", "sgn", "--no-progress",
-                     *_sets(["coupling.duration_s=0.3", 'coupling.transport="zmq"',
-                             f'coupling.fluid_endpoint="tcp://127.0.0.1:{ports["fluid"]}"',
-                             f'coupling.dda_endpoint="tcp://127.0.0.1:{ports["dda"]}"'])])
-        assert code == 0
-    finally:
-        for p in procs:
-            p.terminate()
-            p.wait(10)
+    yield ['coupling.transport="zmq"',
+           f'coupling.fluid_endpoint="tcp://127.0.0.1:{ports["fluid"]}"',
+           f'coupling.dda_endpoint="tcp://127.0.0.1:{ports["dda"]}"']
+    for p in procs:
+        p.terminate()
+        p.wait(10)
+
+
+def test_zmq_transport_gives_the_inproc_poses(paper_run, services, tmp_path) -> None:
+    """Over the sockets the same signals cross, so the poses equal the in-process run's."""
+    out = tmp_path / "zmq"
+    assert main(["run", SCEN, "--out", str(out), "--fluid", "sgn", "--no-progress",
+                 *_sets(["coupling.duration_s=0.3", *services])]) == 0
     run, ref = read_run(out / "run.mcap"), read_run(paper_run / "run.mcap")
     assert run.n_windows == 30
     assert np.abs(run.pose - ref.pose[:30]).max() <= 1e-12
     assert np.abs(run.pressure - ref.pressure[:30]).max() <= 1e-9
+
+
+def test_jacobi_over_zmq_steps_both_units_at_once(services, tmp_path) -> None:
+    """Parallel coupling with remote units sends both step requests before waiting for
+    either; the result is that of the in-process Jacobi run."""
+    runs = {}
+    for name, extra in (("zmq", services), ("inproc", [])):
+        out = tmp_path / name
+        assert main(["run", SCEN, "--out", str(out), "--coupling", "parallel", "--no-progress",
+                     *_sets(["coupling.duration_s=0.2", *extra])]) == 0
+        runs[name] = read_run(out / "run.mcap")
+    assert np.abs(runs["zmq"].pose - runs["inproc"].pose).max() <= 1e-12

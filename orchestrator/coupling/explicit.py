@@ -6,14 +6,15 @@ lags the structure by one window, the classic staggered scheme that is unstable 
 fluid's added mass exceeds the structure's mass (Causin, Gerbeau & Nobile 2005).
 
 Parallel (Jacobi): both units step from the last accepted state at once, the DDA with the
-pressure of the previous window. In-process they run one after the other; the result is the
-same as concurrent stepping. Window 0 has no previous pressure, so it runs serially.
+pressure of the previous window. Units in other processes (zmq) step concurrently; in-process
+they run one after the other, with the same result. Window 0 has no previous pressure, so it
+runs serially. (Step times of concurrent units overlap: each is its own begin-to-end time.)
 """
 
 from __future__ import annotations
 
 from orchestrator.coupling.base import Coupled, CouplingAlgorithm, WindowResult
-from services.protocol.unit import PRESSURE
+from services.protocol.unit import POSE, PRESSURE
 
 
 class SerialScheme(CouplingAlgorithm):
@@ -34,6 +35,12 @@ class ParallelScheme(CouplingAlgorithm):
         if c.pressure is None:
             return SerialScheme().advance(c, index, t, dt)
         pose_in, p_in = c.pose, c.pressure
-        fo = c.step_fluid(t, dt, pose_in)
-        do = c.step_dda(t, dt, p_in)
+        if c.fluid.can_overlap and c.dda.can_overlap:
+            c.fluid.begin_step(t, dt, {POSE: pose_in})
+            c.dda.begin_step(t, dt, {PRESSURE: p_in})
+            fo = c.fluid.end_step()
+            do = c.dda.end_step()
+        else:
+            fo = c.step_fluid(t, dt, pose_in)
+            do = c.step_dda(t, dt, p_in)
         return WindowResult(fo, do, pose_in, p_in, index - 1)
