@@ -68,7 +68,8 @@ class GuardedUnit:
         except BaseException as exc:
             raise self._fail(f"step({','.join(self.input_names)})", exc) from exc
         finally:
-            self.step_s += time.perf_counter() - self._t_begin
+            self.last_interval = (self._t_begin, time.perf_counter())
+            self.step_s += self.last_interval[1] - self._t_begin
             self.steps += 1
         return self.check(out)
 

@@ -148,7 +148,7 @@ def run_coupled(
                 ds, dr = gd.take_times()
                 step_s["fluid"] += fs
                 step_s["dda"] += ds
-                orch = time.perf_counter() - t0 - fs - fr - ds - dr + obs_s
+                orch = time.perf_counter() - t0 - fs - fr - ds - dr + res.overlap_s + obs_s
                 fo = res.fluid_out
                 rec = WindowRecord(
                     index=k, t=t, dt=dt, pressure=fo[PRESSURE],

@@ -44,6 +44,7 @@ class WindowResult:
     residual_pose: float = 0.0
     residual_pressure: float = 0.0
     converged: bool = True
+    overlap_s: float = 0.0  # time both units were stepping at once (counted in both)
 
 
 class CouplingAlgorithm(ABC):

@@ -40,7 +40,9 @@ class ParallelScheme(CouplingAlgorithm):
             c.dda.begin_step(t, dt, {PRESSURE: p_in})
             fo = c.fluid.end_step()
             do = c.dda.end_step()
-        else:
-            fo = c.step_fluid(t, dt, pose_in)
-            do = c.step_dda(t, dt, p_in)
+            (b1, e1), (b2, e2) = c.fluid.last_interval, c.dda.last_interval
+            overlap = max(0.0, min(e1, e2) - max(b1, b2))
+            return WindowResult(fo, do, pose_in, p_in, index - 1, overlap_s=overlap)
+        fo = c.step_fluid(t, dt, pose_in)
+        do = c.step_dda(t, dt, p_in)
         return WindowResult(fo, do, pose_in, p_in, index - 1)
