@@ -271,3 +271,20 @@ def test_jacobi_over_zmq_steps_both_units_at_once(services, tmp_path) -> None:
                      *_sets(["coupling.duration_s=0.2", *extra])]) == 0
         runs[name] = read_run(out / "run.mcap")
     assert np.abs(runs["zmq"].pose - runs["inproc"].pose).max() <= 1e-12
+
+
+def test_fmu_transport_gives_the_inproc_poses(paper_run, tmp_path) -> None:
+    """The units as FMI 2.0 FMUs stepped through fmpy (in a subprocess: pythonfmu allows one
+    instance of a model per process): the poses equal the in-process run's."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "fmu"
+    proc = subprocess.run(
+        [sys.executable, "-m", "orchestrator.cli", "run", SCEN, "--out", str(out), "--fluid",
+         "sgn", "--no-progress", "--set", "coupling.duration_s=0.3", "--set",
+         'coupling.transport="fmu"'], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    run, ref = read_run(out / "run.mcap"), read_run(paper_run / "run.mcap")
+    assert run.n_windows == 30
+    assert np.abs(run.pose - ref.pose[:30]).max() <= 1e-12

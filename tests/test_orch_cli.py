@@ -201,11 +201,11 @@ def test_replay_new_armour_shape_in_still_water(toys, tmp_path, capsys) -> None:
     assert np.allclose(rep.pressure[-1, arm], still, rtol=1e-12, atol=1e-9)
 
 
-def test_transports_not_built_yet_are_a_user_error(tmp_path, capsys) -> None:
+def test_unknown_transport_is_a_user_error(tmp_path, capsys) -> None:
     code = main(["run", SCEN, "--out", str(tmp_path), *SHORT, "--set",
-                 'coupling.transport="fmu"'])
+                 'coupling.transport="carrier-pigeon"'])
     assert code == 2
-    assert "'inproc' and 'zmq' are built so far" in capsys.readouterr().err
+    assert "coupling.transport" in capsys.readouterr().err
 
 
 def test_zmq_transport_without_a_service_is_a_clear_error(tmp_path, capsys, monkeypatch) -> None:

@@ -52,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     text = scenario_to_toml(sc)
     (out / "scenario.toml").write_text(text, encoding="utf-8")
-    fluid, dda = open_units(sc.coupling.transport, None, settings=sc.coupling)
+    fluid, dda = open_units(sc.coupling.transport, None, settings=sc.coupling, scene=scene)
     mcap_path = out / "run.mcap"
     observers = [McapLogger(mcap_path, blocks_every=args.blocks_every)]
     if not args.no_progress:
