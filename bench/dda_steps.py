@@ -75,7 +75,8 @@ def _window(m, steps: int, dt: float) -> dict:
 
 
 def time_steps(polys, fixed, steps: int, settle_s: float, dt: float = 1e-3) -> dict:
-    """ms per step while the pile settles (first steps, contacts rattling) and once at rest."""
+    """ms per step over the first steps (contacts closing, rattling) and again after
+    settle_s of simulated time (at rest for the small piles; the large ones still settle)."""
     m = model(polys, fixed, friction=0.6, dt_max=dt)
     m.advance(5 * dt)  # numba compile, first contacts
     first = _window(m, steps, dt)
@@ -83,7 +84,7 @@ def time_steps(polys, fixed, steps: int, settle_s: float, dt: float = 1e-3) -> d
     rest = _window(m, steps, dt)
     return {"blocks": int(sum(not f for f in fixed)), "dt_s": dt,
             "contacts": int(m.contact_state()["state"].size),
-            "settling": first, "settled_after_s": settle_s, "at_rest": rest}
+            "first_steps": first, "later_after_s": settle_s, "later": rest}
 
 
 def paper_scene(duration: float, shape: str) -> dict:
@@ -130,8 +131,8 @@ def main() -> None:
             steps = max(10, steps // 4)
         r = time_steps(*brick_wall(n), steps=steps, settle_s=settle)
         out["brick_wall"].append(r)
-        a, b = r["settling"], r["at_rest"]
-        print(f"brick wall N = {r['blocks']:5d}: settling {a['ms_per_step']:8.3f} ms/step "
+        a, b = r["first_steps"], r["later"]
+        print(f"brick wall N = {r['blocks']:5d}: first steps {a['ms_per_step']:8.3f} ms/step "
               f"({a['iterations_per_step']:.2f} it/step); after {settle:g} s "
               f"{b['ms_per_step']:8.3f} ms/step ({b['iterations_per_step']:.2f} it/step, "
               f"{r['contacts']} contacts)", flush=True)
@@ -142,7 +143,7 @@ def main() -> None:
             steps = max(10, steps // 4)
         r = time_steps(*loose_pile(n), steps=steps, settle_s=settle)
         out["loose_pile"].append(r)
-        a, b = r["settling"], r["at_rest"]
+        a, b = r["first_steps"], r["later"]
         print(f"loose pile N = {r['blocks']:5d}: falling {a['ms_per_step']:8.3f} ms/step "
               f"({a['iterations_per_step']:.2f} it/step); after {settle:g} s "
               f"{b['ms_per_step']:8.3f} ms/step ({b['iterations_per_step']:.2f} it/step, "
