@@ -38,8 +38,9 @@ def open_units(
 
         cs = settings or CouplingSettings()
         opts = {"model": fluid_model} if fluid_model else {}
-        units = (ZmqUnit(cs.fluid_endpoint, "fluid", timeout_s=cs.timeout_s, options=opts),
-                 ZmqUnit(cs.dda_endpoint, "dda", timeout_s=cs.timeout_s))
+        # short timeouts until each service has answered a ping: a missing service fails fast
+        units = (ZmqUnit(cs.fluid_endpoint, "fluid", timeout_s=PING_S, options=opts),
+                 ZmqUnit(cs.dda_endpoint, "dda", timeout_s=PING_S))
         for unit, key in zip(units, ("fluid_endpoint", "dda_endpoint"), strict=True):
             try:
                 unit.ping(timeout_s=PING_S)
@@ -47,6 +48,8 @@ def open_units(
                 for u in units:
                     u.close()
                 raise ScenarioError(f"coupling.{key}", str(exc)) from None
+        for unit in units:
+            unit.timeout_s = cs.timeout_s
         return units
     if transport == "fmu":
         if scene is None:
