@@ -68,7 +68,11 @@ def test_unit_section_area_and_centroid_are_exact(shape: str, height: float) -> 
     assert poly.area == pytest.approx(area, rel=1e-12)
     assert np.allclose(centroid(v), [poly.centroid.x, poly.centroid.y], atol=1e-12 * height)
     assert v[:, 1].min() == pytest.approx(0.0, abs=1e-12)
-    assert v[:, 1].max() == pytest.approx(height, rel=1e-12)
+    if shape != "accropod":  # the accropod is laid on its most stable face (shapes.py)
+        assert v[:, 1].max() == pytest.approx(height, rel=1e-12)
+    # It rests: the centroid lies above the span of the points on the ground.
+    feet = v[np.abs(v[:, 1]) < 1e-9 * height, 0]
+    assert feet.min() < centroid(v)[0] < feet.max()
     if shape == "cube":
         a_ex, c_ex = _exact_cube(height)
         assert area == pytest.approx(a_ex, rel=1e-15)

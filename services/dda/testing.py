@@ -8,7 +8,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from services.dda.solver import DdaModel, Params
-from services.scene.builder import _probes
+from services.scene.builder import build_probes
 from services.scene.geometry import ccw, centroid, signed_area
 from services.scene.model import Block, Gauges, Joint, Material, Scene, Water, Wave
 from services.scene.schema import Scenario
@@ -57,6 +57,6 @@ def scene(polygons: Sequence[np.ndarray], fixed: Sequence[bool], *, kinds=None,
         name="test", scenario=sc, water=Water(1025.0, 1e-3, gravity, still_level),
         wave=Wave("solitary", "boussinesq", 1.0, 2.0, 0.0), domain=(0.0, 100.0),
         blocks=tuple(blocks), joint=Joint(math.atan(friction), cohesion, tensile),
-        probes=_probes(blocks, probe_spacing), gauges=Gauges((), np.zeros(0)),
+        probes=build_probes(blocks, probe_spacing), gauges=Gauges((), np.zeros(0)),
         bed=np.array([[0.0, 0.0], [100.0, 0.0]]), porous=None, wall=None,
     )

@@ -234,7 +234,8 @@ def _armour_blocks(sc: Scenario, obstacles: list[Polygon]) -> list[np.ndarray]:
     return units
 
 
-def _probes(blocks: list[Block], spacing: float) -> Probes:
+def build_probes(blocks: list[Block], spacing: float) -> Probes:
+    """Probe points on every edge of the loaded blocks (caisson, armour) at spacing <= ds."""
     pts, nrm, blk, edg, ts, lens = [], [], [], [], [], []
     for bi, b in enumerate(blocks):
         if b.kind not in LOADED_KINDS:
@@ -361,7 +362,7 @@ def build_scene(sc: Scenario, source_text: str = "") -> Scene:
         domain=(0.0, length),
         blocks=tuple(blocks),
         joint=joint,
-        probes=_probes(blocks, sc.probes.spacing_m),
+        probes=build_probes(blocks, sc.probes.spacing_m),
         gauges=gauges,
         bed=_bed_profile(sc, ground),
         porous=porous,

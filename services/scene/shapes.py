@@ -9,11 +9,16 @@ Sources of the proportions (a 2D DDA section is a side view, drawn from the stan
   along one of the three standing legs, the upright leg points up, two legs point outwards at
   atan((1/3) / (sqrt(8)/3 * sin 120 deg)) = 22.2 deg below horizontal, and the leg towards the
   viewer is foreshortened to a stub 1/3 of the leg length long; all three lower tips lie on one
-  level. Leg length from the hub L = 3H/4; leg diameter 0.46 H at the hub, 0.28 H at the tip.
+  level, so the section stands on three feet. Leg length from the hub L = 3H/4; leg diameter
+  about 0.36 H at the hub and 0.22 H at the tip (approximate proportions of the standard
+  unit; the section's area is 0.52 H^2).
 - Accropod (Sogreah, Accropod I; volume about 0.34 H^3): a shank of length about H with a pair
   of horns at each end, the two pairs at right angles. Seen from the side across the shank, one
   end shows both horns (a bar the full height H), the other end a single horn end-on (a nose
   about 0.5 H high), joined by the shank about 0.36 H thick: a concave section with notches.
+  Upright it would stand on one horn tip and tip over, so the section is laid on the face of
+  its convex hull on which it rests most stably (horn and nose on the ground), as a unit is
+  placed; H is then the height of the section as drawn, before that rotation.
 """
 
 from __future__ import annotations
@@ -45,6 +50,28 @@ def _to_array(poly: Polygon) -> np.ndarray:
     return ccw(v)
 
 
+def rest_on_most_stable_face(v: np.ndarray) -> np.ndarray:
+    """Rotate a section onto the convex-hull edge where its centroid lies farthest inside
+    the support (the face a placed unit comes to rest on), lowest point at y = 0."""
+    from services.scene.geometry import centroid, rotate
+
+    hull = np.asarray(Polygon(v).convex_hull.exterior.coords)[:-1]
+    c = centroid(v)
+    best, best_margin = 0.0, -np.inf
+    for k in range(len(hull)):
+        a, b = hull[k], hull[(k + 1) % len(hull)]
+        d = b - a
+        length = float(np.hypot(*d))
+        s = float(np.dot(c - a, d)) / length  # centroid's foot along the edge
+        margin = min(s, length - s)
+        if margin > best_margin + 1e-12:
+            best_margin = margin
+            best = -math.atan2(d[1], d[0]) + math.pi  # edge direction reversed: hull is CCW
+    r = rotate(v, best, c)
+    lo, hi = r.min(axis=0), r.max(axis=0)
+    return r - np.array([(lo[0] + hi[0]) / 2, lo[1]])
+
+
 def cube(height: float) -> np.ndarray:
     """Square section of side H."""
     h = height
@@ -54,7 +81,7 @@ def cube(height: float) -> np.ndarray:
 def tetrapod(height: float) -> np.ndarray:
     """Side view of a standing tetrapod: upright leg, two outward legs, a foreshortened stub."""
     leg = 0.75 * height
-    w_root, w_tip = 0.46 * height, 0.28 * height
+    w_root, w_tip = 0.36 * height, 0.22 * height
     # A standing leg's unit vector seen across the viewing axis: (sqrt(8)/3 sin 120, -1/3).
     across, drop = math.sqrt(8.0) / 3.0 * math.sin(math.radians(120.0)), 1.0 / 3.0
     down = math.atan2(drop, across)
@@ -96,7 +123,7 @@ def accropod(height: float) -> np.ndarray:
     ])
     shape = shapely.union_all([shank, horns, nose])
     shape = shapely.set_precision(shape, 1e-9 * h)
-    return _to_array(shape)
+    return ccw(rest_on_most_stable_face(_to_array(shape)))
 
 
 SHAPES = {"cube": cube, "accropod": accropod, "tetrapod": tetrapod}
