@@ -99,11 +99,23 @@ def bare_loop(scene, toy: bool) -> tuple[float, float, int]:
 
 def full_run(scene, args) -> dict:
     """The coupled run with the MCAP logger; the per-window accounting of the runner."""
+    import gc
     import resource
 
+    pauses = [0.0, 0.0]
+
+    def on_gc(phase: str, _info: dict) -> None:
+        if not getattr(win, "orch", None):  # only the window loop (after window 0)
+            return
+        if phase == "start":
+            pauses[1] = time.perf_counter()
+        else:
+            pauses[0] += time.perf_counter() - pauses[1]
+
+    win = Windows()
+    gc.callbacks.append(on_gc)
     with tempfile.TemporaryDirectory() as tmp:
         fluid, dda = units(args.toy)
-        win = Windows()
         log = McapLogger(Path(tmp) / "run.mcap", background=not args.inprocess_log)
         ch0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t_all = time.perf_counter()
@@ -112,7 +124,9 @@ def full_run(scene, args) -> dict:
         t_all = t_end - t_all
         ch1 = resource.getrusage(resource.RUSAGE_CHILDREN)
         size = (Path(tmp) / "run.mcap").stat().st_size
-    return {"out": out, "failure": out.failure, "win": win, "t_all": t_all, "size": size,
+    gc.callbacks.remove(on_gc)
+    return {"gc_s": pauses[0], "out": out, "failure": out.failure, "win": win, "t_all": t_all,
+            "size": size,
             "writer_cpu": (ch1.ru_utime + ch1.ru_stime) - (ch0.ru_utime + ch0.ru_stime),
             "loop_wall": win.t1 - win.t0, "n_loop": len(win.orch) - 1,
             "finish_s": t_end - win.t1}
@@ -171,6 +185,7 @@ def main() -> int:
         "overhead_differential_us_per_window": diff_us,
         "overhead_differential_share": diff_us / per_window_wall_us,
         "writer_process_cpu_us_per_window": writer_cpu / len(win.orch) * 1e6,
+        "gc_pause_us_per_window": best["gc_s"] / n_loop * 1e6,
         "repeats": args.repeats,
         "loop_wall_s_each_repeat": [r["loop_wall"] for r in fulls],
         "bare_wall_s_each_repeat": [b[0] for b in bares],
@@ -198,6 +213,8 @@ def main() -> int:
           f"{100 * res['overhead_differential_share']:.2f}% of wall time")
     print(f"end of run            {res['finish_s']:10.3f} s (the writer drains its queue); "
           f"overhead with it {100 * res['overhead_with_finish_share']:.2f}% of wall time")
+    print(f"garbage collection    {res['gc_pause_us_per_window']:10.1f} us/window (wherever it "
+          "struck, mostly inside the units' steps)")
     print(f"MCAP writer process   {res['writer_process_cpu_us_per_window']:10.1f} us CPU/window "
           f"(on the other core when one is free); load average "
           f"{res['machine']['load_average_1min_after']:.2f}")

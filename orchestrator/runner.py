@@ -125,6 +125,9 @@ def run_coupled(
     done = 0
     status = "completed"
     step_s = {"fluid": 0.0, "dda": 0.0}
+    import gc
+
+    gc.freeze()  # the units' long-lived set-up objects leave the collector's rounds
     try:
         for obs in observers:
             obs.start(info)
@@ -189,6 +192,7 @@ def run_coupled(
                 unit.close()
             except Exception:
                 pass
+        gc.unfreeze()
     if finish_error is not None:
         raise finish_error
     return RunOutcome(st, failure, st.wall_s, step_s)
