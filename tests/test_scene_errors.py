@@ -121,3 +121,9 @@ def test_real_process_exit_status_and_no_traceback(tmp_path) -> None:
     assert proc.returncode == 2
     assert "armour.count" in proc.stderr
     assert "Traceback" not in proc.stderr + proc.stdout
+
+
+def test_units_that_do_not_fit_on_the_berm_are_refused(capsys) -> None:
+    rc = main(["scene", str(PAPER), "--set", "armour.size_m=3.5"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "mound.shoreward_berm_m" in err and "needs" in err

@@ -218,7 +218,16 @@ def _armour_blocks(sc: Scenario, obstacles: list[Polygon]) -> list[np.ndarray]:
             if take:
                 rows.append(take)
             left -= take
-    top = sc.caisson_x() and (sc.mound.height_m if sc.mound else 0.0) + c.height_m + 4 * a.size_m
+    if sc.mound is not None:
+        need = rows[0] * pitch + a.gap_m
+        if need > sc.mound.shoreward_berm_m + 1e-9:
+            raise ScenarioError(
+                "mound.shoreward_berm_m",
+                f"got {sc.mound.shoreward_berm_m:g} m; the bottom row of {rows[0]} {a.shape} "
+                f"units ({width:.2f} m wide each) needs {need:.2f} m of berm behind the caisson "
+                "to rest on (widen the berm, or use fewer or smaller units)")
+    base = sc.mound.height_m if sc.mound is not None else 0.0
+    top = base + c.height_m + 4 * a.size_m
     placed_polys = list(obstacles)
     for r, n in enumerate(rows):
         for k in range(n):
