@@ -46,6 +46,8 @@ def run(args: argparse.Namespace) -> int:
         overrides.append(f'fluid.model="{args.fluid}"')
     if args.coupling:
         overrides.append(f'coupling.scheme="{args.coupling}"')
+    if args.out:  # recorded in the resolved scenario; units that write files use it too
+        overrides.append(f"output.dir={json.dumps(str(args.out))}")
     scene = load_scene(args.scenario, overrides)
     sc = scene.scenario
     out = output_dir(args.out, sc)

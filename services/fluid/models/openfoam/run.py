@@ -108,8 +108,10 @@ class OpenFoamRun:
         columns, vel = self._gauge_points()
         self._columns = columns
         functions = {}
-        wall_pts = np.vstack([self.scene.probes.points[self.front],
-                              self.scene.probes.points[self.top]])
+        # The probes at the caisson's crest corner belong to both patches: nudge each set
+        # onto its own face so patchProbes does not snap it to the other patch.
+        wall_pts = np.vstack([self.scene.probes.points[self.front] - [0.0, 0.01 * g.dy],
+                              self.scene.probes.points[self.top] + [0.01 * g.dx, 0.0]])
         if len(wall_pts):
             patches = ["caissonFront"] + (["caissonTop"] if len(self.top) else [])
             functions["wallPressure"] = {
