@@ -237,3 +237,25 @@ def test_save_restore_bit_for_bit_sparse_path():
     m.advance(0.05)
     assert np.array_equal(m.verts, v1)
     assert np.array_equal(m.vel, w1)
+
+
+@pytest.mark.parametrize("shape", ["cube", "accropod", "tetrapod"])
+def test_paper_start_arrangement_is_stable(shape):
+    """The scene's start arrangement (3-2-1 rows behind the caisson, each unit dropped onto
+    what is below it) stays put under gravity and still-water pressure: over 2 s no unit
+    moves more than 2 cm (the settling into the Table 1 penalty springs is about 5 mm a
+    row) or turns more than 0.5 degree. Reference: static equilibrium (the paper's
+    section 4.3 arranges its units "to ensure the initial position stability")."""
+    from services.dda.loads import hydrostatic_pressure
+    from services.dda.unit import DdaUnit
+
+    scene = load_scene("scenarios/paper-caisson.toml", [f"armour.shape={shape}"])
+    unit = DdaUnit()
+    unit.setup(scene)
+    w = scene.water
+    p = hydrostatic_pressure(scene.probes.points, w.still_level, w.density, w.gravity)
+    for k in range(200):
+        pose = unit.step(0.01 * k, 0.01, {"pressure": p})["pose"]
+    armour = [i for i, b in enumerate(scene.blocks) if b.kind == "armour"]
+    assert np.abs(pose[armour, :2]).max() < 0.02
+    assert np.degrees(np.abs(pose[armour, 2])).max() < 0.5

@@ -13,12 +13,11 @@ Sources of the proportions (a 2D DDA section is a side view, drawn from the stan
   about 0.36 H at the hub and 0.22 H at the tip (approximate proportions of the standard
   unit; the section's area is 0.52 H^2).
 - Accropod (Sogreah, Accropod I; volume about 0.34 H^3): a shank of length about H with a pair
-  of horns at each end, the two pairs at right angles. Seen from the side across the shank, one
-  end shows both horns (a bar the full height H), the other end a single horn end-on (a nose
-  about 0.5 H high), joined by the shank about 0.36 H thick: a concave section with notches.
-  Upright it would stand on one horn tip and tip over, so the section is laid on the face of
-  its convex hull on which it rests most stably (horn and nose on the ground), as a unit is
-  placed; H is then the height of the section as drawn, before that rotation.
+  of horns at each end, the two pairs at right angles in 3D. The 2D section draws both pairs
+  in the plane (the usual 2D idealisation of an interlocking unit): a shank 0.36 H thick
+  joining two horn bars of height H that taper to 0.2 H at their tips, an H on its side,
+  concave, standing on two horn tips. (A true side view, with one pair seen end-on as a short
+  nose, stands on a single horn tip and falls over; that section cannot be stacked.)
 """
 
 from __future__ import annotations
@@ -48,28 +47,6 @@ def _to_array(poly: Polygon) -> np.ndarray:
     hi = v.max(axis=0)
     v = v - np.array([(lo[0] + hi[0]) / 2, lo[1]])
     return ccw(v)
-
-
-def rest_on_most_stable_face(v: np.ndarray) -> np.ndarray:
-    """Rotate a section onto the convex-hull edge where its centroid lies farthest inside
-    the support (the face a placed unit comes to rest on), lowest point at y = 0."""
-    from services.scene.geometry import centroid, rotate
-
-    hull = np.asarray(Polygon(v).convex_hull.exterior.coords)[:-1]
-    c = centroid(v)
-    best, best_margin = 0.0, -np.inf
-    for k in range(len(hull)):
-        a, b = hull[k], hull[(k + 1) % len(hull)]
-        d = b - a
-        length = float(np.hypot(*d))
-        s = float(np.dot(c - a, d)) / length  # centroid's foot along the edge
-        margin = min(s, length - s)
-        if margin > best_margin + 1e-12:
-            best_margin = margin
-            best = -math.atan2(d[1], d[0]) + math.pi  # edge direction reversed: hull is CCW
-    r = rotate(v, best, c)
-    lo, hi = r.min(axis=0), r.max(axis=0)
-    return r - np.array([(lo[0] + hi[0]) / 2, lo[1]])
 
 
 def cube(height: float) -> np.ndarray:
@@ -103,27 +80,19 @@ def tetrapod(height: float) -> np.ndarray:
 
 
 def accropod(height: float) -> np.ndarray:
-    """Side view across the shank: full-height horn pair at one end, horn end-on at the other."""
+    """Side view across the shank with both horn pairs drawn in the plane: an H on its side."""
     h = height
     shank_len, shank_thk = 1.0 * h, 0.36 * h
-    bar_w = 0.30 * h  # the horn pair seen side-on, tapering is neglected in width
-    nose_w, nose_h = 0.34 * h, 0.52 * h
+    bar_w = 0.30 * h  # a horn pair seen side-on: a bar of height H tapering to its tips
     yc = h / 2
-    shank = box(-shank_len / 2, yc - shank_thk / 2, shank_len / 2, yc + shank_thk / 2)
-    # Horn pair: a bar of height H, narrower at its tips (a trapezoid each way from the shank).
-    x0 = -shank_len / 2
-    horns = Polygon([
-        (x0 - bar_w / 2, yc), (x0 - bar_w * 0.35, 0.0), (x0 + bar_w * 0.35, 0.0),
-        (x0 + bar_w / 2, yc), (x0 + bar_w * 0.35, h), (x0 - bar_w * 0.35, h),
-    ])
-    x1 = shank_len / 2
-    nose = Polygon([
-        (x1 - nose_w / 2, yc - nose_h / 2), (x1 + nose_w / 2, yc - nose_h * 0.4),
-        (x1 + nose_w / 2, yc + nose_h * 0.4), (x1 - nose_w / 2, yc + nose_h / 2),
-    ])
-    shape = shapely.union_all([shank, horns, nose])
-    shape = shapely.set_precision(shape, 1e-9 * h)
-    return ccw(rest_on_most_stable_face(_to_array(shape)))
+    parts = [box(-shank_len / 2, yc - shank_thk / 2, shank_len / 2, yc + shank_thk / 2)]
+    for x0 in (-shank_len / 2, shank_len / 2):
+        parts.append(Polygon([
+            (x0 - bar_w / 2, yc), (x0 - bar_w * 0.35, 0.0), (x0 + bar_w * 0.35, 0.0),
+            (x0 + bar_w / 2, yc), (x0 + bar_w * 0.35, h), (x0 - bar_w * 0.35, h),
+        ]))
+    shape = shapely.set_precision(shapely.union_all(parts), 1e-9 * h)
+    return _to_array(shape)
 
 
 SHAPES = {"cube": cube, "accropod": accropod, "tetrapod": tetrapod}
