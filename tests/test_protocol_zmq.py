@@ -90,7 +90,38 @@ def test_remote_unit_steps_saves_and_restores(served) -> None:
     assert np.array_equal(a, b) and np.allclose(a, [1.0, 2.0, 3.0])
     unit.begin_step(1.0, 1.0, u)
     assert np.allclose(unit.end_step()["x"], [2.0, 4.0, 6.0])
+    empty = unit.contact_state()  # this unit keeps no contacts
+    assert empty["points"].shape == (0, 2) and empty["state"].size == 0
     unit.close()
+
+
+def test_remote_dda_contact_state_matches_in_process() -> None:
+    """/dda/contacts over the wire: the served DDA unit's contact state equals the local one."""
+    from services.dda.unit import DdaUnit
+
+    endpoint = f"tcp://127.0.0.1:{_free_port()}"
+    ready, stop = threading.Event(), threading.Event()
+    th = threading.Thread(target=serve, args=(DdaUnit, "dda", endpoint, ready, stop), daemon=True)
+    th.start()
+    assert ready.wait(5)
+    try:
+        scene = load_scene("scenarios/paper-caisson.toml")
+        remote, local = ZmqUnit(endpoint, "dda", timeout_s=60), DdaUnit()
+        remote.setup(scene)
+        local.setup(scene)
+        p = {"pressure": np.zeros(scene.probes.count)}
+        for k in range(5):
+            remote.step(0.01 * k, 0.01, p)
+            local.step(0.01 * k, 0.01, p)
+        a, b = remote.contact_state(), local.contact_state()
+        assert len(a["points"]) > 0  # the caisson and the units rest on something
+        assert set(a) >= {"points", "blocks", "normal_force", "shear_force", "state"}
+        for key in ("points", "blocks", "normal_force", "state"):
+            assert np.array_equal(np.asarray(a[key]), np.asarray(b[key])), key
+        remote.close()
+    finally:
+        stop.set()
+        th.join(5)
 
 
 def test_remote_failure_names_the_unit_and_service_survives(served) -> None:

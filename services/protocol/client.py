@@ -99,6 +99,16 @@ class ZmqUnit:
     def save(self) -> bytes:
         return bytes(self.request({"op": "save"})["state"])
 
+    def contact_state(self) -> dict[str, np.ndarray]:
+        """The remote unit's contact state (the DDA's /dda/contacts); empty arrays when the
+        unit keeps none."""
+        c = self.request({"op": "contacts"})["contacts"]
+        if c is None:
+            return {"points": np.zeros((0, 2)), "blocks": np.zeros((0, 2), int),
+                    "normal_force": np.zeros(0), "shear_force": np.zeros(0),
+                    "state": np.zeros(0, int)}
+        return dict(c)
+
     def restore(self, state: bytes) -> None:
         self.request({"op": "restore", "state": state})
 

@@ -1,8 +1,9 @@
 """A unit as a ZeroMQ REP service: one request, one reply, the Unit contract on the wire.
 
 Requests are msgpack maps (services.protocol.codec) with an "op": ping, setup, step, save,
-restore, close, shutdown. Every reply has "ok"; a failure replies ok = false with the error
-text instead of killing the service, so the orchestrator can name the unit and finish its log.
+restore, contacts (the unit's optional contact_state()), close, shutdown. Every reply has
+"ok"; a failure replies ok = false with the error text instead of killing the service, so
+the orchestrator can name the unit and finish its log.
 Binds to 127.0.0.1 unless told otherwise.
 """
 
@@ -61,6 +62,9 @@ class UnitService:
                 return {"ok": True, "outputs": out}, True
             if op == "save":
                 return {"ok": True, "state": unit.save()}, True
+            if op == "contacts":  # optional diagnostics (the DDA's contact state)
+                fn = getattr(unit, "contact_state", None)
+                return {"ok": True, "contacts": fn() if fn is not None else None}, True
             if op == "restore":
                 unit.restore(req["state"])
                 return {"ok": True}, True
