@@ -84,6 +84,8 @@ def main() -> int:
                        marker="x" if row["unstable"] else "o")
         ax.axvline(1.0, color="k", lw=0.8, ls="--")
         ax.set_xscale("log")
+        ax.set_xticks(ratios, [f"{r:g}" for r in ratios])
+        ax.minorticks_off()
         ax.set_title(f"{scheme} (red x: unstable)")
         ax.set_xlabel("structure mass / added mass")
     axes[0].set_ylabel("coupling window (s)")
