@@ -30,6 +30,7 @@ from services.fluid.models.openfoam.environment import foam_env, run_tool, unava
 from services.fluid.models.openfoam.fields import start_crest, wave_fields
 from services.fluid.models.openfoam.probes import ProbeFile
 from services.fluid.models.solitary import wave_of
+from services.fluid.pressure import ProbeLayout
 from services.scene.model import Scene
 
 
@@ -74,7 +75,7 @@ class OpenFoamRun:
         self.front = np.flatnonzero(on_wall & (pr.normals[:, 0] < -0.999))
         top = on_wall & (pr.normals[:, 1] > 0.999)
         self.top = np.flatnonzero(top) if self.geometry.overtopping else np.zeros(0, int)
-        self.base = np.flatnonzero(on_wall & (pr.normals[:, 1] < -0.999))
+        self._layout = ProbeLayout(sc)
         g = self.geometry
         self.gauge_bed = np.interp(sc.gauges.x, g.bottom[:, 0], g.bottom[:, 1])
         self.n_column = max(8, math.ceil((g.y_mid - float(g.bottom[:, 1].min())) / g.dy))
@@ -217,14 +218,14 @@ class OpenFoamRun:
             wet = front > 0.5 * rho * g_acc * self._front_cell_h
             pressure[self.front] = np.maximum(front + wet * rho * g_acc * offset, 0.0)
             pressure[self.top] = np.maximum(gauge[len(self.front):], 0.0)
-        if len(self.base) and len(self.front):
-            # Uplift: linear from the seaward heel (front-face pressure at the base) to the
-            # still-water pressure at the rear heel (Goda-like triangular excess).
-            y_base = pr.points[self.base, 1]
-            heel = float(np.interp(y_base.mean(), pr.points[self.front, 1], pressure[self.front]))
-            x = pr.points[self.base, 0]
-            w = (x - sc.wall.x) / sc.wall.width
-            pressure[self.base] = (1 - w) * heel + w * still[self.base]
+        if len(self.front):
+            # Base uplift and the still-water rest: the same layout the 1D models use, fed
+            # with the sampled face profile; the sampled crest pressures are kept as they are.
+            order = np.argsort(pr.points[self.front, 1])
+            y_face, p_face = pr.points[self.front, 1][order], pressure[self.front][order]
+            crest = pressure[self.top]
+            pressure = self._layout.assemble(lambda y: np.interp(y, y_face, p_face))
+            pressure[self.top] = crest
         eta = np.empty(ng)
         top = self.geometry.y_mid if not self.geometry.overtopping else self.geometry.y_top
         for k in range(ng):
