@@ -21,9 +21,32 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+# make demo: the paper scenario with the fluid model `auto` picks (OpenFOAM: the reduced
+# models neglect the overtopping that loads the armour units behind the caisson), at the
+# coarse resolution; Debian's openfoam is installed first when missing (as root).
+# make demo FLUID=sgn: the quick reduced run (SGN, overtopping neglected, run anyway).
+FLUID ?= auto
+ifeq ($(FLUID),sgn)
+DEMO_SETS := --set fluid.proceed_outside_validity=true
+else ifeq ($(FLUID),analytic)
+DEMO_SETS := --set fluid.proceed_outside_validity=true
+else
+DEMO_SETS := --set fluid.resolution=coarse
+endif
+
 demo: $(STAMP)
+	@if [ "$(FLUID)" != sgn ] && [ "$(FLUID)" != analytic ] && ! command -v interFoam >/dev/null 2>&1; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    echo "demo: installing Debian's openfoam (about 15 s, 500 MB)"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq openfoam >/dev/null; \
+	  else \
+	    echo "demo: OpenFOAM (interFoam) is missing and this user cannot install it:"; \
+	    echo "      run 'sudo apt-get install -y openfoam' (Debian), or 'make demo FLUID=sgn' for the reduced model"; \
+	    exit 1; \
+	  fi; \
+	fi
 	$(BIN)/cosim scene $(DEMO_SCENARIO) --plot $(DEMO_OUT)/scene.png
-	$(BIN)/cosim run $(DEMO_SCENARIO) --fluid sgn --out $(DEMO_OUT)
+	$(BIN)/cosim run $(DEMO_SCENARIO) --fluid $(FLUID) --out $(DEMO_OUT) $(DEMO_SETS)
 	$(BIN)/cosim report $(DEMO_OUT)/run.mcap --out $(DEMO_OUT)/report
 	@echo
 	@echo "demo: scene drawing   $(DEMO_OUT)/scene.png"

@@ -46,10 +46,16 @@ def test_ports_and_outputs(model):
 
 def test_model_none_uses_scenario_and_auto_choice(monkeypatch):
     """`auto` picks the cheapest valid model: analytic for a non-breaking wave on a wall,
-    SGN for the paper scene (the wave breaks at the wall over the berm: H/d_w = 0.86) and
-    for run-up on a beach, OpenFOAM for a wave plunging on a beach (Grilli et al. 1997)."""
+    OpenFOAM for the paper scene (its run-up is three times the crest freeboard and the six
+    armour units behind the wall take their loads from the overtopping water, which the
+    reduced models do not carry), SGN for the same scene without those units (the wave
+    breaks at the wall over the berm: H/d_w = 0.86) and for run-up on a beach, OpenFOAM for a
+    wave plunging on a beach (Grilli et al. 1997)."""
     assert choose_model(_scene("wall-flat")) == "analytic"
-    assert choose_model(_scene("paper-caisson")) == "sgn"
+    assert choose_model(_scene("paper-caisson")) == "openfoam"
+    bare = _scene("paper-caisson", "armour.count=0", 'gauges.names=["P1", "P2", "P3", "P4", "P5"]',
+                  "gauges.x_over_caisson_height=[2.0, 11.0, 13.0, 14.0, 15.5]")
+    assert choose_model(bare) == "sgn"
     assert choose_model(_scene("sloping-beach")) == "sgn"
     assert choose_model(_scene("wall-flat", 'coupling.mode="two-way"')) == "sgn"
     plunging = _scene("sloping-beach", "wave.height_m=0.3")
@@ -75,9 +81,19 @@ def test_outside_validity_refused_unless_proceed():
         FluidUnit("analytic").setup(_scene("sloping-beach"))
     ok = _scene("paper-caisson", "fluid.proceed_outside_validity=true")
     assert FluidUnit("analytic").setup(ok).info["model"] == "analytic"
-    # the paper scene overtops the crest: SGN runs, with a warning in the info
-    info = FluidUnit("sgn").setup(sc).info
+    # the paper scene overtops the crest onto the armour units and P6: SGN refuses it ...
+    with pytest.raises(ScenarioError) as err:
+        FluidUnit("sgn").setup(sc)
+    msg = str(err.value)
+    assert err.value.key == "fluid.model" and "overtops the caisson" in msg
+    assert "unit6" in msg and "P6" in msg
+    # ... and runs it when told to, with the neglect stated in its info
+    info = FluidUnit("sgn").setup(ok).info
     assert "overtopping neglected" in info["warnings"]
+    # without units and gauges behind the wall the overtopping loads nothing it reports
+    bare = _scene("paper-caisson", "armour.count=0", 'gauges.names=["P1", "P2", "P3", "P4", "P5"]',
+                  "gauges.x_over_caisson_height=[2.0, 11.0, 13.0, 14.0, 15.5]")
+    assert "overtopping neglected" in FluidUnit("sgn").setup(bare).info["warnings"]
 
 
 def test_probe_pressure_layout():

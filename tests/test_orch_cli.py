@@ -16,7 +16,10 @@ from orchestrator.testing import Faulty, ToyFluid, ToySolid, check_run_log
 from orchestrator.transports import inproc
 
 SCEN = "scenarios/paper-caisson.toml"
-SHORT = ["--set", "coupling.duration_s=0.2", "--no-progress"]
+# SGN on the paper scene, run although its overtopping is neglected (the tests are about the
+# orchestration, not the fluid)
+SHORT = ["--set", "coupling.duration_s=0.2", "--no-progress", "--fluid", "sgn",
+         "--set", "fluid.proceed_outside_validity=true"]
 
 
 @pytest.fixture

@@ -305,17 +305,13 @@ def check_scenario(sc: Scenario) -> list[ScenarioError]:
         err("gauges.names", f"got {len(g.names)} names for {len(xs)} gauge positions")
     if len(set(g.names)) != len(g.names):
         err("gauges.names", f"got {g.names}; expected distinct names")
-    wall = sc.caisson_x()
+    # Gauges may stand behind the caisson: openfoam carries the water there; the reduced
+    # models (which end at the wall) read the harbour at rest, and refuse the scene where
+    # overtopping water would reach such a gauge (the fluid models' validity envelopes).
     for i, x in enumerate(xs):
         key = "gauges.x_m" if g.x_m is not None else "gauges.x_over_caisson_height"
         if not 0 <= x <= length:
             err(f"{key}[{i}]", f"gauge at x = {x:.2f} m; expected inside the domain 0..{length} m")
-        elif wall is not None and x >= wall and sc.fluid.model in ("analytic", "sgn"):
-            # The reduced models end at the caisson face; openfoam (and auto, which picks it
-            # where overtopping matters) covers the shoreward side.
-            err(f"{key}[{i}]", f"gauge at x = {x:.2f} m; expected seaward of the caisson face "
-                f"x = {wall:.2f} m for fluid.model = \"{sc.fluid.model}\" (its domain ends "
-                "there; openfoam or auto covers the shoreward side)")
 
     if sc.coupling.window_s > sc.coupling.duration_s:
         err("coupling.window_s", f"got {sc.coupling.window_s} s; expected <= coupling.duration_s")

@@ -204,7 +204,8 @@ def _rows(flume: Flume, zone: bool) -> np.ndarray:
 def cut_cell_mesh(flume: Flume) -> Mesh2D:
     """Boxes of the row and column lines cut by the fluid regions; small cut cells merged."""
     x, i0, i1 = _columns(flume)
-    rows_zone, rows_far = _rows(flume, True), _rows(flume, False)
+    rows_zone = _rows(flume, True)
+    rows_far = rows_zone  # the same rows everywhere: no hanging nodes where the surface runs
     polys: list[Polygon] = []
     region: list[str] = []
     full: list[bool] = []
