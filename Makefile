@@ -46,7 +46,7 @@ demo: $(STAMP)
 	  fi; \
 	fi
 	$(BIN)/cosim scene $(DEMO_SCENARIO) --plot $(DEMO_OUT)/scene.png
-	$(BIN)/cosim run $(DEMO_SCENARIO) --fluid $(FLUID) --out $(DEMO_OUT) $(DEMO_SETS)
+	$(BIN)/cosim run $(DEMO_SCENARIO) --fluid $(FLUID) --out $(DEMO_OUT) --overwrite $(DEMO_SETS)
 	$(BIN)/cosim report $(DEMO_OUT)/run.mcap --out $(DEMO_OUT)/report
 	@echo
 	@echo "demo: scene drawing   $(DEMO_OUT)/scene.png"

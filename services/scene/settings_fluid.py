@@ -10,14 +10,19 @@ from pydantic import BaseModel, ConfigDict, Field
 class FluidSettings(BaseModel):
     """Fluid model choice; `auto` picks the cheapest model valid for the scene."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
     model: Literal["auto", "analytic", "sgn", "openfoam"] = Field("auto")
     cell_size_m: float = Field(
-        0.5, gt=0, description="grid spacing of the reduced models (analytic, sgn), m; the "
-        "OpenFOAM mesh takes fluid.resolution and the openfoam_*_cell_m sizes",
+        0.5, ge=1e-9, le=1e3, description="grid spacing of the reduced models (analytic, sgn), "
+        "m; the OpenFOAM mesh takes fluid.resolution and the openfoam_*_cell_m sizes",
     )
-    cfl: float = Field(0.4, gt=0, le=1.0, description="Courant number of the fluid model")
+    cfl: float = Field(0.4, ge=1e-3, le=1.0, description="Courant number of the fluid model")
+    np: int = Field(
+        1, ge=1, le=4096,
+        description="cores of one OpenFOAM run (MPI ranks); `cosim sweep` reserves this many "
+        "workers for each OpenFOAM variant",
+    )
     proceed_outside_validity: bool = Field(
         False, description="run a model even where its validity envelope says it is not valid"
     )
@@ -26,8 +31,8 @@ class FluidSettings(BaseModel):
         "extend",
         description="seaward boundary of the SGN model: 'extend' the domain seaward of x = 0 so "
         "the whole wave is in it at t = 0, with an absorbing inlet; 'generate' the incident "
-        "wave (inlet_wave, Eq. 24-26) through the inlet and absorb reflected waves; only "
-        "'absorb'; or a reflecting 'wall'",
+        "wave (wave.theory) through the inlet and absorb reflected waves; only 'absorb'; or "
+        "a reflecting 'wall'",
     )
     inlet_zone_depths: float = Field(
         1.5, ge=0, le=50.0,
@@ -35,34 +40,25 @@ class FluidSettings(BaseModel):
         "(0: boundary condition only)",
     )
     inlet_zone_rate: float = Field(
-        20.0, gt=0, le=1000.0,
+        20.0, ge=1e-3, le=1000.0,
         description="relaxation rate at the inlet, in units of sqrt(g d) / zone length",
     )
     outlet: Literal["wall", "absorb"] = Field(
         "wall", description="shoreward end of the SGN domain when the scene has no caisson"
-    )
-    inlet_wave: Literal["scene", "sgn_exact"] = Field(
-        "scene",
-        description="profile fed through the inlet: the scene's wave.theory (Eq. 24-26 or "
-        "Grimshaw) or the exact SGN solitary wave",
-    )
-    initial_wave: Literal["sgn_exact", "scene"] = Field(
-        "sgn_exact",
-        description="profile of the part of the wave inside the domain at t = 0: the exact SGN "
-        "solitary wave (a steady solution of the model) or the scene's wave.theory",
     )
     dispersion: bool = Field(True, description="SGN dispersive terms (False: shallow water)")
     breaking: bool = Field(
         True, description="switch dispersion off locally where the wave front breaks"
     )
     breaking_gamma: float = Field(
-        0.6, gt=0, le=5.0,
+        0.6, ge=1e-3, le=5.0,
         description="breaking onset when |d eta/dt| > gamma sqrt(g h) (Kazolea et al. 2014)",
     )
     breaking_kappa: float = Field(
-        0.8, gt=0, le=10.0,
-        description="breaking onset when the crest exceeds kappa times the local still depth "
-        "(Tonelli & Petti 2009)",
+        0.8, ge=1e-3, le=10.0,
+        description="breaking onset where |u| / sqrt(g h) > kappa / (1 + kappa): the kinematic "
+        "form of a crest kappa times the local still depth (Tonelli & Petti 2009), which a "
+        "standing crest at a wall (u = 0) does not meet",
     )
     breaking_ramp_s: float | None = Field(
         None, ge=0, le=100.0,
@@ -85,13 +81,14 @@ class FluidSettings(BaseModel):
         "far field; coarse and fine scale both by sqrt(2) and 1/sqrt(2)",
     )
     openfoam_near_cell_m: float | None = Field(
-        None, gt=0, description="OpenFOAM cell size at the caisson and armour units, m "
-        "(None: from fluid.resolution)",
+        None, ge=1e-4, le=1e3, description="OpenFOAM cell size at the caisson and armour "
+        "units, m (None: from fluid.resolution)",
     )
     openfoam_far_cell_m: float | None = Field(
-        None, gt=0, description="OpenFOAM cell size in the far field, m (None: from "
+        None, ge=1e-4, le=1e3, description="OpenFOAM cell size in the far field, m (None: from "
         "fluid.resolution, or 4 times openfoam_near_cell_m when that is given)",
     )
     openfoam_case_dir: str = Field(
-        "", description="where the OpenFOAM case is written (empty: <output.dir>/openfoam-case)"
+        "", description="where the OpenFOAM case is written, relative to the run's output "
+        "folder (empty: openfoam-case); a folder there is replaced only if cosim made it"
     )

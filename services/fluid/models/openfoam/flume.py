@@ -39,6 +39,7 @@ import shapely
 from shapely.geometry import Point, Polygon, box
 
 from services.fluid.models.validity import wall_run_up
+from services.scene.limits import RESOLUTION_FACTOR  # refinement ratio sqrt(2)
 from services.scene.model import Scene
 
 PATCH_TOLERANCE = 0.05  # of a near cell: the mesher may move outline nodes by 3% of a cell
@@ -58,9 +59,6 @@ class CellSizes:
     def of(cls, near: float, far: float) -> CellSizes:
         far = max(far, near)
         return cls(near, far, min(2.0 * near, far))
-
-
-RESOLUTION_FACTOR = {"coarse": math.sqrt(2.0), "medium": 1.0, "fine": 1.0 / math.sqrt(2.0)}
 
 
 def cell_sizes(scene: Scene) -> CellSizes:

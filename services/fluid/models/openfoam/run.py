@@ -22,7 +22,6 @@ volume shoreward of that section, and OpenFOAM's own force integral on each bloc
 from __future__ import annotations
 
 import json
-import shutil
 import signal
 import subprocess
 import time
@@ -39,6 +38,7 @@ from services.fluid.models.openfoam.probes import ProbeFile
 from services.fluid.models.openfoam.sampling import ProbeSampling
 from services.fluid.models.solitary import wave_of
 from services.scene.model import Scene
+from services.scene.paths import fresh_dir
 
 OVERTOPPING = "overtopping"
 SHOREWARD = "shorewardWater"
@@ -123,9 +123,8 @@ class OpenFoamRun:
 
     def prepare(self) -> None:
         """Write the case, mesh it, map the probes and write the initial wave."""
-        if self.case.exists():
-            shutil.rmtree(self.case)
-        (self.case / "0").mkdir(parents=True)
+        fresh_dir(self.case, "fluid.openfoam_case_dir")  # replaces only a case cosim made
+        (self.case / "0").mkdir()
         sc, fl = self.scene, self.flume
         settings = dict(max_courant=self.max_courant)
         foam_case.write_settings(self.case, sc.water, self.end_time, self.window,
