@@ -3,18 +3,20 @@ polyMesh.
 
 Rows and columns: near-size (fluid.resolution) squares over the structure zone (the mound,
 the caisson and the armour units, a few far cells beyond), columns growing by at most 12% a
-cell to the far size towards both ends; rows of half the far size over the wave's band in the
-far fields, growing to the far size at the bed and twice it at the top. A row of faces lies on
-the still water level (cells are wet or dry at rest, so every probe reads the exact
-hydrostatic pressure in still water), a column of faces on the overtopping section, and grid
-lines are moved onto the outline's vertex coordinates, so axis-parallel block sides (the
-caisson, the cubes, the berm) are met by cell faces. Each box is cut by the fluid regions
-(body-fitted: the sloped sides of the mound, the accropod and tetrapod sections), cut cells
-with a reflex corner are split at it (OpenFOAM wants convex cells) and cut cells smaller than
-MERGE_FRACTION of their box join the neighbour they share the longest edge with (when the
-union stays convex), so no cell is a sliver. Between the zone and the far fields, and where
-cut cells joined, cells meet with hanging nodes (polygonal faces, which OpenFOAM takes as
-they are).
+cell to the far size towards both ends; the same rows run the whole length of the flume:
+near-size over the structure's height band, growing to twice that at the bed and to the jet
+size (2 near) above, so the free surface crosses no hanging node anywhere (with coarser rows
+in the far fields, the still surface sat on hanging nodes where the zone met them and bred
+spurious currents there). A row of faces lies on the still water level (cells are wet or dry
+at rest, so every probe reads the exact hydrostatic pressure in still water), a column of
+faces on the overtopping section, and grid lines are moved onto the outline's vertex
+coordinates, so axis-parallel block sides (the caisson, the cubes, the berm) are met by cell
+faces. Each box is cut by the fluid regions (body-fitted: the sloped sides of the mound, the
+accropod and tetrapod sections), cut cells with a reflex corner are split at it (OpenFOAM
+wants convex cells) and cut cells smaller than MERGE_FRACTION of their box join the
+neighbour they share the longest edge with (when the union stays convex), so no cell is a
+sliver. Where cut cells joined, cells meet with hanging nodes (polygonal faces, which
+OpenFOAM takes as they are).
 
 Why not gmsh (tried first, the pip wheel): its frontal-Delaunay quads are neither orthogonal
 nor aligned with gravity near the free surface, where interFoam's buoyancy and pressure terms
@@ -180,32 +182,30 @@ def _columns(flume: Flume) -> tuple[np.ndarray, int, int]:
     return x, i0, i1
 
 
-def _rows(flume: Flume, zone: bool) -> np.ndarray:
+def _rows(flume: Flume) -> np.ndarray:
+    """Row nodes of the whole flume (see the module docstring)."""
     s, swl, top, bot = flume.sizes, flume.still_level, flume.y_top, flume.y_bottom
     if swl is None or not (bot < swl < top):
         swl = 0.5 * (bot + top)
-    if zone:
-        lo, hi = flume.fine_rows if flume.fine_rows[1] > flume.fine_rows[0] else (swl, swl)
-        y = _axis(bot, top, lo, hi, s.near, swl, 2 * s.near, s.jet)
-        x_a, x_b = flume.structured
-        inside = [
-            float(v) for reg in flume.regions.values()
-            for ring in (reg.exterior, *reg.interiors)
-            for xv, v in np.asarray(ring.coords) if x_a < xv < x_b and bot < v < top]
-        values = np.unique(np.round(np.array(inside) / GRID_M) * GRID_M)
-        extra = _exposed_corners(flume, 1, bot, top)
-        values = np.concatenate([values, _apart(extra, values, 0.1 * s.near)])
-        return _snap_lines(y, values, [swl])
-    h = 0.5 * s.far
-    lo, hi = flume.band if flume.band[1] > flume.band[0] else (swl, swl)
-    return _axis(bot, top, lo, hi, h, swl, s.far, 2 * s.far)
+    lo, hi = flume.fine_rows if flume.fine_rows[1] > flume.fine_rows[0] else (swl, swl)
+    y = _axis(bot, top, lo, hi, s.near, swl, 2 * s.near, s.jet)
+    if flume.structured is None:
+        return _snap_lines(y, np.zeros(0), [swl])
+    x_a, x_b = flume.structured
+    inside = [
+        float(v) for reg in flume.regions.values()
+        for ring in (reg.exterior, *reg.interiors)
+        for xv, v in np.asarray(ring.coords) if x_a < xv < x_b and bot < v < top]
+    values = np.unique(np.round(np.array(inside) / GRID_M) * GRID_M)
+    extra = _exposed_corners(flume, 1, bot, top)
+    values = np.concatenate([values, _apart(extra, values, 0.1 * s.near)])
+    return _snap_lines(y, values, [swl])
 
 
 def cut_cell_mesh(flume: Flume) -> Mesh2D:
     """Boxes of the row and column lines cut by the fluid regions; small cut cells merged."""
-    x, i0, i1 = _columns(flume)
-    rows_zone = _rows(flume, True)
-    rows_far = rows_zone  # the same rows everywhere: no hanging nodes where the surface runs
+    x, _, _ = _columns(flume)
+    y_all = _rows(flume)
     polys: list[Polygon] = []
     region: list[str] = []
     full: list[bool] = []
@@ -216,7 +216,7 @@ def cut_cell_mesh(flume: Flume) -> Mesh2D:
         for i in range(len(x) - 1):
             if x[i + 1] <= bx0 or x[i] >= bx1:
                 continue
-            y = rows_zone if i0 <= i < i1 else rows_far
+            y = y_all
             j = np.flatnonzero((y[1:] > by0) & (y[:-1] < by1))
             if not len(j):
                 continue
