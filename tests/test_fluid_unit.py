@@ -99,7 +99,7 @@ def test_outside_validity_refused_unless_proceed():
 def test_probe_pressure_layout():
     """Rear face, crest and armour units: still-water hydrostatic; the base: linear from the
     seaward-face pressure at the front heel to the rear hydrostatic (pressure.py)."""
-    sc = _scene("paper-caisson", "fluid.cell_size_m=1.0")
+    sc = _scene("paper-caisson", "fluid.cell_size_m=1.0", "fluid.proceed_outside_validity=true")
     unit = FluidUnit("sgn")
     unit.setup(sc)
     t = 0.0

@@ -102,14 +102,18 @@ def test_sgn_crest_moves_at_the_wave_speed():
 @needs_openfoam
 @pytest.mark.parametrize("theory", ["euler", "boussinesq"])
 def test_openfoam_initial_field_is_the_same_wave(tmp_path: Path, theory):
-    """OpenFOAM's initial alpha and U on the paper flume (1 m x 0.25 m cells) hold the
-    wave's mass and momentum within 1% (alpha V and alpha U_x V summed over the cells)."""
+    """OpenFOAM's initial alpha and U on the paper flume (cut cells of 0.5 m at the structure,
+    1 m in the far field) hold the wave's mass and momentum within 1% (alpha V and
+    alpha U_x V summed over the cells)."""
     from foamlib import FoamFieldFile
+    from shapely.geometry import box
 
+    from services.fluid.models.openfoam.flume import CellSizes
     from services.fluid.models.openfoam.run import OpenFoamRun
 
     sc = load_scene(ROOT / "scenarios/paper-caisson.toml", [f'wave.theory="{theory}"'])
-    run = OpenFoamRun(sc, tmp_path / "case", dx=1.0, dy=0.25, window=0.05, duration=1.0)
+    run = OpenFoamRun(sc, tmp_path / "case", CellSizes.of(0.5, 1.0), window=0.05,
+                      duration=1.0)
     run.prepare()
     run_tool(["postProcess", "-func", "writeCellVolumes", "-time", "0"], run.case, "vol")
     vol = np.asarray(FoamFieldFile(run.case / "0" / "V").internal_field, dtype=float)
@@ -117,10 +121,10 @@ def test_openfoam_initial_field_is_the_same_wave(tmp_path: Path, theory):
                        dtype=float)
     u = np.asarray(FoamFieldFile(run.case / "0" / "U").internal_field, dtype=float)
     w = wave_of(sc)
-    g = run.geometry
-    # water above the still level: the flume's still-water volume from the mesh bottom
-    x_b, y_b = g.bottom[:, 0], g.bottom[:, 1]
-    still_volume = float(np.trapezoid(np.clip(sc.water.still_level - y_b, 0, None), x_b))
+    fl = run.flume
+    # water above the still level: the flume's fluid area below it (porous zone included)
+    still_volume = fl.fluid.intersection(box(fl.x_in, -1.0, fl.x_out,
+                                             sc.water.still_level)).area
     mass = float(np.sum(alpha * vol)) - still_volume
     assert mass == pytest.approx(w.mass(), rel=0.01)
     assert float(np.sum(alpha * u[:, 0] * vol)) == pytest.approx(w.momentum(), rel=0.01)

@@ -141,12 +141,22 @@ def _openfoam_gradient(tmp: Path, scene, u0: float) -> float:
                      ("walls", {"type": "wall", "faces": [[0, 1, 5, 4], [3, 7, 6, 2]]}),
                      ("frontAndBack", {"type": "empty", "faces": [[0, 3, 2, 1], [4, 5, 6, 7]]})],
     })
-    foam_case.write_settings(case, scene, 0.5, 0.05, max_courant=0.5, functions={})
+    foam_case.write_settings(case, scene.water, 0.5, 0.05, max_courant=0.5, functions={})
     run_tool(["blockMesh"], case, "blockMesh")
     xc = (np.arange(nx) + 0.5) * 12.0 / nx
     cells = np.arange(nx * ny)
     x_cell = xc[cells % nx]
-    foam_case.write_porosity(case, scene, cells[(x_cell > 3.0) & (x_cell < 9.0)])
+    # the model's fvOptions act on the cellZone "porous" (the mesher names it): x 3..9 m
+    (case / "system" / "topoSetDict").write_text(
+        "FoamFile { version 2.0; format ascii; class dictionary; object topoSetDict; }\n"
+        "actions (\n"
+        "  { name porousSet; type cellSet; action new; source boxToCell;\n"
+        "    sourceInfo { box (3 -1 -1) (9 2 2); } }\n"
+        "  { name porous; type cellZoneSet; action new; source setToCellZone;\n"
+        "    sourceInfo { set porousSet; } }\n"
+        ");\n")
+    run_tool(["topoSet"], case, "topoSet")
+    foam_case.write_porosity(case, scene)
 
     def field(name, cls, dims, internal, bcs):
         f = FoamFieldFile(case / "0" / name)

@@ -11,6 +11,9 @@ from services.fluid.models.openfoam.environment import unavailable_reason
 from services.scene.errors import ScenarioError
 from services.scene.paths import MARKER, fresh_dir, inside, safe_name
 
+# SGN on the paper scene although it neglects the overtopping (its validity envelope
+# refuses the scene; these tests are not about the fluid)
+SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 SCEN = "scenarios/paper-caisson.toml"
 SHORT = ["--set", "coupling.duration_s=0.05", "--no-progress"]
 
@@ -92,7 +95,7 @@ def test_meta_name_cannot_climb_out_of_out(tmp_path, monkeypatch, capsys) -> Non
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
-    code = main(["run", str(root / SCEN), "--fluid", "sgn", *SHORT,
+    code = main(["run", str(root / SCEN), *SGN, *SHORT,
                  "--set", 'meta.name="../../.."', "--set", 'output.dir=""'])
     assert code == 0, capsys.readouterr().err
     runs = list(tmp_path.rglob("run.mcap"))

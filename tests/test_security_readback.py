@@ -21,6 +21,9 @@ from mcap.writer import Writer
 from orchestrator.cli import UserError, main
 from orchestrator.readback import read_run, scan
 
+# SGN on the paper scene although it neglects the overtopping (its validity envelope
+# refuses the scene; these tests are not about the fluid)
+SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = str(ROOT / "scenarios" / "paper-caisson.toml")
 N = 150  # 1.5 s of 0.01 s windows: two chunks
@@ -29,7 +32,7 @@ N = 150  # 1.5 s of 0.01 s windows: two chunks
 @pytest.fixture(scope="module")
 def good(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("good")
-    assert main(["run", SCEN, "--fluid", "sgn", "--no-progress", "--out", str(out / "r"),
+    assert main(["run", SCEN, *SGN, "--no-progress", "--out", str(out / "r"),
                  "--set", f"coupling.duration_s={N / 100}"]) == 0
     return out / "r" / "run.mcap"
 

@@ -31,6 +31,9 @@ from services.protocol.codec import decode, encode
 from services.protocol.unit import UnitError
 from services.scene import load_scene
 
+# SGN on the paper scene although it neglects the overtopping (its validity envelope
+# refuses the scene; these tests are not about the fluid)
+SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
 SCEN = "scenarios/paper-caisson.toml"
@@ -338,7 +341,7 @@ def test_cosim_run_over_curve(tmp_path, capsys) -> None:
     try:
         sets = ['coupling.transport="zmq"', f'coupling.fluid_endpoint="{procs[0][1]}"',
                 f'coupling.dda_endpoint="{procs[1][1]}"', f'coupling.keys_dir="{keys}"']
-        common = ["--fluid", "sgn", "--no-progress", "--set", "coupling.duration_s=0.1"]
+        common = [*SGN, "--no-progress", "--set", "coupling.duration_s=0.1"]
         assert main(["run", SCEN, "--out", str(tmp_path / "z"), *common,
                      *[a for s in sets for a in ("--set", s)]]) == 0
         assert main(["run", SCEN, "--out", str(tmp_path / "i"), *common]) == 0

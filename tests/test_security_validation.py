@@ -20,10 +20,13 @@ from hypothesis import strategies as st
 
 from orchestrator.cli import main
 
+# SGN on the paper scene although it neglects the overtopping (its validity envelope
+# refuses the scene; these tests are not about the fluid)
+SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = str(ROOT / "scenarios" / "paper-caisson.toml")
 BASE = tomllib.loads(Path(SCEN).read_text())
-SHORT = ["--fluid", "sgn", "--no-progress", "--set", "coupling.duration_s=0.02"]
+SHORT = [*SGN, "--no-progress", "--set", "coupling.duration_s=0.02"]
 
 
 def run(tmp_path, *sets: str, extra: tuple[str, ...] = ()) -> tuple[int, str, float]:

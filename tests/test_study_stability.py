@@ -19,6 +19,10 @@ from services.dda import testing as dt
 from services.dda.unit import DdaUnit
 from services.scene.builder import load_scene
 
+# SGN on the paper scene although it neglects the overtopping (its validity envelope
+# refuses the scene; these tests are not about the fluid)
+SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
+
 
 def _run(scene, duration):
     mon = sd.DdaMonitor(DdaUnit())
@@ -70,7 +74,7 @@ def test_penetration_of_a_suddenly_loaded_block():
 def wave_recording(tmp_path_factory):
     """A short SGN + DDA paper-scene run whose wave reaches the caisson within 5 s."""
     out = tmp_path_factory.mktemp("rec")
-    assert cosim(["run", "scenarios/paper-caisson.toml", "--fluid", "sgn", "--no-progress",
+    assert cosim(["run", "scenarios/paper-caisson.toml", *SGN, "--no-progress",
                   "--out", str(out), "--set", "wave.crest_x_m=160.0",
                   "--set", "coupling.duration_s=5.0"]) == 0
     return out / "run.mcap"

@@ -15,8 +15,11 @@ import pytest
 from orchestrator.cli import main as cosim
 from orchestrator.studies.variants import expand, folder_name, parse_axis, split_values
 
+# SGN on the paper scene although it neglects the overtopping (its validity envelope
+# refuses the scene; these tests are not about the fluid)
+SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 SCENARIO = "scenarios/paper-caisson.toml"
-ARGS = [SCENARIO, "--fluid", "sgn", "--vary", "coupling.duration_s=0.2,0.3",
+ARGS = [SCENARIO, *SGN, "--vary", "coupling.duration_s=0.2,0.3",
         "--vary", "coupling.window_s=0.1,0.2", "--no-progress"]
 FAILING = (0.3, 0.2)
 
@@ -98,7 +101,7 @@ def test_parquet_table_matches_json(tmp_path):
     """The Parquet table (when pyarrow is there) holds the same rows as the JSON one."""
     pq = pytest.importorskip("pyarrow.parquet")
     out = tmp_path / "s"
-    assert cosim(["sweep", SCENARIO, "--fluid", "sgn", "--set", "coupling.duration_s=0.2",
+    assert cosim(["sweep", SCENARIO, *SGN, "--set", "coupling.duration_s=0.2",
                   "--vary", "coupling.window_s=0.1,0.2", "--no-progress", "--workers", "1",
                   "--out", str(out)]) == 0
     table = pq.read_table(out / "sweep.parquet").to_pylist()
@@ -178,7 +181,7 @@ def test_unfinished_variant_is_rerun_and_foreign_folder_refused(tmp_path, capsys
     """A variant folder left by a sweep stopped mid-run (variant.json "started", a partial
     summary) is replaced; a folder the sweep did not make is never touched."""
     out = tmp_path / "s"
-    argv = ["sweep", SCENARIO, "--fluid", "sgn", "--set", "coupling.duration_s=0.2",
+    argv = ["sweep", SCENARIO, *SGN, "--set", "coupling.duration_s=0.2",
             "--vary", "coupling.window_s=0.1", "--no-progress", "--workers", "1",
             "--out", str(out)]
     assert cosim(argv) == 0
