@@ -127,25 +127,30 @@ def test_paper_mesh_passes_checkmesh_with_8_cells_along_a_unit_side(shape: str, 
         assert on_top.sum() >= 8
     cells = mesh.cell_polygons()
     zone = sum(abs(signed_area(cells[c])) for c in mesh.cell_zones["porous"])
-    assert zone == pytest.approx(signed_area(scene.porous.polygon), rel=1e-6)
+    # within 1e-4: measured 4.3e-5 (0.0009 m^2 of 20.47) since small cut cells merge up to
+    # 0.3 of their box (mesh.MERGE_FRACTION), 1e-7 when they merged up to 0.15
+    assert zone == pytest.approx(signed_area(scene.porous.polygon), rel=1e-4)
     ys = np.concatenate([c[:, 1] for c in cells])
     assert np.any(np.abs(ys - scene.water.still_level) < 1e-9)
 
 
 @needs_openfoam
 def test_still_water_every_probe_of_the_paper_structure_is_hydrostatic(tmp_path) -> None:
-    """No wave near the structure for 3 s (the paper's wave is still 130 m away): every probe
+    """No wave near the structure for 3 s (the paper's wave is still far away): every probe
     the scene lays on the caisson and on all six armour units, sampled from its patch or
     interpolated where the face rests on the mound or on another unit, reads
-    rho g (d - y) within 1% or 300 Pa, and the gauges read still water within 1 cm. This
-    shows the sampling reaches every patch, default (medium) resolution."""
+    rho g (d - y) within 1% or 300 Pa, and the gauges the wave has not reached (P1 behind its
+    crest, P6 behind the caisson) read still water within 1 cm. This shows the sampling
+    reaches every patch, default (medium) resolution."""
     from services.fluid.models.openfoam.model import OpenFoamModel
 
-    scene = load_scene(PAPER, ["coupling.duration_s=8.0", "coupling.window_s=0.1"])
+    # OpenFOAM's t = 0 is scenario time 6.3 s (the exact wave starts where its front has
+    # decayed to 1e-3 at the inlet): 10 s of scenario time run it for 3.7 s
+    scene = load_scene(PAPER, ["coupling.duration_s=10.0", "coupling.window_s=0.1"])
     model = OpenFoamModel(scene, case_dir=tmp_path / "case")
     try:
         t = 0.0
-        while t < 8.0 - 1e-9:
+        while t < 10.0 - 1e-9:
             model.advance(t, 0.1)
             t += 0.1
         assert t - model.run.t_offset > 3.0  # OpenFOAM ran for more than 3 s
@@ -159,8 +164,12 @@ def test_still_water_every_probe_of_the_paper_structure_is_hydrostatic(tmp_path)
         assert units == {"caisson", *(f"unit{k}" for k in range(1, 7))}
         s = model.run.sampling
         assert s.sampled.sum() > pr.count / 2 and (~s.sampled).any()  # both kinds checked
-        near = np.abs(scene.gauges.x - scene.wall.x) < 30.0  # the wave is far from them
-        assert np.all(np.abs(model.eta_at(scene.gauges.x)[near]) < 0.01)
+        from services.fluid.models.solitary import wave_of
+
+        # the gauges the incident wave has not reached yet (its front under 1 mm there)
+        calm = np.abs(wave_of(scene).eta(scene.gauges.x, t)) < 1e-3
+        assert calm.sum() >= 2
+        assert np.all(np.abs(model.eta_at(scene.gauges.x)[calm]) < 0.01)
     finally:
         model.close()
 

@@ -22,6 +22,10 @@ from services.fluid.models.openfoam.environment import unavailable_reason
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = ROOT / "scenarios/low-crest.toml"
 DURATION = 5.5  # the overtopping is over by then (it starts at about 3.4 s)
+# probes every 2 cm: with the scenario's 5 cm (13 on the caisson's 0.6 m front) the tributary
+# sum of Eq. 22 fell 2.1% short of the patch integral at the caisson's peak load (the crest
+# and its top agree to 0.4%: the shortfall is the quadrature of the peaked front profile)
+PROBES = "probes.spacing_m=0.02"
 MISSING = unavailable_reason()
 pytestmark = pytest.mark.skipif(MISSING is not None and not os.environ.get("CI"),
                                 reason=f"OpenFOAM: {MISSING}")
@@ -31,7 +35,7 @@ pytestmark = pytest.mark.skipif(MISSING is not None and not os.environ.get("CI")
 def low_crest(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("low-crest")
     code = main(["run", str(SCEN), "--fluid", "openfoam", "--out", str(out), "--no-progress",
-                 "--set", f"coupling.duration_s={DURATION}"])
+                 "--set", f"coupling.duration_s={DURATION}", "--set", PROBES])
     assert code == 0
     return out
 

@@ -56,7 +56,9 @@ class MeshError(RuntimeError):
 
 
 # Cut-cell mesher ------------------------------------------------------------------------
-MERGE_FRACTION = 0.15  # cut cells smaller than this fraction of their box join a neighbour
+MERGE_FRACTION = 0.3  # cut cells smaller than this fraction of their box join a neighbour
+# (at 0.15 a quarter-box triangle on the low-crest mound slope grew a spurious velocity as 1/dt
+# and the time step collapsed within 0.2 s; at 0.3 the case runs through its overtopping)
 GROWTH = 1.12  # size ratio of neighbouring rows and columns outside the uniform parts
 
 
