@@ -1,5 +1,12 @@
-"""docker-compose.yml: valid against the Compose Specification's JSON schema (tests/data,
-with its source), and its three services run exactly as compose starts them.
+"""docker-compose.yml: accepted by a strict Compose Specification parser, and its three
+services run exactly as compose starts them.
+
+The parser is the `compose-spec` package from PyPI (Python bindings of the Rust crate
+compose_spec: unknown keys, wrong types, bad durations or conditions and undefined secrets
+are errors). It reads the file as compose does before validating: YAML merge keys (`<<`)
+applied (PyYAML, YAML 1.1; the crate does not apply them itself) and `${NAME:-default}`
+interpolated (the crate does not interpolate either). A broken variant of each kind must be
+refused, so the check cannot pass on a parser that accepts anything.
 
 There is no Docker engine on this machine, so the engine's part is emulated and everything
 else is the compose file's own: each service's command (the image's ENTRYPOINT for the
@@ -53,13 +60,53 @@ def interpolate(value, env: dict[str, str]):
     return value
 
 
-def test_compose_file_matches_the_compose_spec_schema() -> None:
-    import jsonschema
+def _parse(doc: dict) -> list[str]:
+    """The compose_spec parser's reading of `doc` (merged and interpolated): service names,
+    ValueError when the document is not a valid compose file."""
+    from compose_spec import PyCompose
 
-    schema = json.loads((ROOT / "tests/data/compose-spec.json").read_text())
+    compose = PyCompose.from_json(json.dumps(doc))
+    compose.validate()  # cross references: secrets, networks, volumes, configs
+    compose.to_spec()
+    return compose.service_names()
+
+
+def test_compose_file_is_accepted_by_a_strict_compose_spec_parser() -> None:
     doc = _load()
-    jsonschema.validate(doc, schema)
-    jsonschema.validate(interpolate(doc, {}), schema)
+    for env in ({}, {"COSIM_UID": "1234", "COSIM_GID": "1234", "COSIM_DURATION_S": "0.5"}):
+        assert _parse(interpolate(doc, env)) == ["fluid", "dda", "orchestrator"]
+
+
+def _broken(path: str, value=None, rename: str | None = None) -> dict:
+    """The interpolated compose document with one key renamed or one value replaced."""
+    doc = interpolate(_load(), {})
+    *parents, last = path.split(".")
+    node = doc
+    for key in parents:
+        node = node[int(key)] if isinstance(node, list) else node[key]
+    if rename is not None:
+        node[rename] = node.pop(last)
+    else:
+        node[int(last) if isinstance(node, list) else last] = value
+    return doc
+
+
+@pytest.mark.parametrize("doc, message", [
+    (_broken("services.fluid.healthcheck", rename="healthchek"), "healthchek"),
+    (_broken("services.dda.build.dockerfile", rename="dockerfil"), "dockerfil"),
+    (_broken("secrets", rename="secretz"), "secretz"),
+    (_broken("services.dda.user", [1000]), "invalid type"),
+    (_broken("services.dda.command", {"a": 1}), "invalid type"),
+    (_broken("services.dda.healthcheck.retries", "many"), "invalid type"),
+    (_broken("services.dda.healthcheck.interval", "5 parsecs"), "duration"),
+    (_broken("services.orchestrator.depends_on.fluid.condition", "service_health"),
+     "service_health"),
+    (_broken("services.dda.secrets.0.source", "no_such_key"), "no_such_key"),
+], ids=["service-key", "build-key", "top-level-key", "user-type", "command-type",
+        "retries-type", "duration", "condition", "undefined-secret"])
+def test_the_compose_parser_refuses_a_broken_compose_file(doc, message) -> None:
+    with pytest.raises(ValueError, match=message):
+        _parse(doc)
 
 
 def test_compose_file_orders_checks_and_secures_the_stack() -> None:

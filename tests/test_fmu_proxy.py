@@ -94,6 +94,9 @@ def test_proxy_fmus_pass_fmpy_validate_and_hold_no_python(proxies) -> None:
             so = z.read(f"binaries/linux64/{md.coSimulation.modelIdentifier}.so")
         assert not any(n.endswith(".py") for n in names)
         assert b"libzmq.so" in so and b"libpython" not in so and b"Py_Initialize" not in so
+        # msgpack-c linked in from Debian's static archive, or else the description says so
+        assert (b"libmsgpackc.so" in so) == ("libmsgpackc2" in md.description), kind
+        assert "documentation/sources/include/fmi2Functions.h" in names
 
 
 MASTER = """

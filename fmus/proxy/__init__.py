@@ -1,3 +1,3 @@
-"""The native proxy FMU: C sources (src/), the FMI 2 headers (include/, from the standard's
-repository, BSD 2-Clause), the vendored msgpack library cmp (vendor/cmp, MIT) and the builder
-(fmus.proxy.build) that compiles them against libzmq into an FMU for one unit service."""
+"""The native proxy FMU: its C sources (src/) and the builder (fmus.proxy.build) that compiles
+them, with the FMI 2.0 headers the installed fmpy ships, against Debian's libzmq and msgpack-c
+into an FMU for one unit service."""

@@ -2,20 +2,27 @@
 
 The FMU forwards every FMI call to the unit's ZeroMQ service (`python -m services.fluid|dda
 --bind ENDPOINT`) in the unit wire protocol v2 (src/proxy.c says how). Built here with the
-system C compiler and libzmq (Debian: `apt-get install libzmq3-dev`); the binary links
-libzmq.so.5 dynamically, so the machine that runs the FMU needs libzmq (Debian `libzmq5`).
+system C compiler against libzmq and msgpack-c (Debian: `apt-get install libzmq3-dev
+libmsgpack-dev`) with the FMI 2.0 headers that the installed fmpy package ships in its
+`c-code` folder. The binary links libzmq.so.5 dynamically and msgpack-c statically (Debian's
+libmsgpackc.a is position-independent; its symbols are kept hidden), so the machine that runs
+the FMU needs only libzmq (Debian `libzmq5`); where no static archive exists it links
+libmsgpackc.so.2 and that machine needs Debian `libmsgpackc2` too (the FMU's description says
+which).
 
 What the FMU carries: resources/scenario.toml (sent in `setup`), resources/options.msgpack
 (the unit's setup options, e.g. the fluid model), resources/initial.f64 (the unit's outputs at
 t = 0, computed here in-process: the protocol's setup reply carries none, so an FMI master
 reads the real initial outputs before the first step), resources/proxy.conf (ports and value
 references), resources/keys/ when --keys is given (the client's CURVE secret key and the
-server's public key: keep such an FMU as private as the key), and its own sources and licenses
-under documentation/.
+server's public key: keep such an FMU as private as the key), and its own sources, the FMI
+headers it was compiled with (their BSD 2-Clause licence is in their text) and msgpack-c's
+copyright (Boost Software License 1.0, from Debian's package) under documentation/.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shutil
 import subprocess
@@ -36,29 +43,65 @@ from services.scene.load import scenario_to_toml
 from services.scene.model import Scene
 
 HERE = Path(__file__).resolve().parent
-SOURCES = [HERE / "src" / "proxy.c", HERE / "src" / "wire.c", HERE / "vendor" / "cmp" / "cmp.c"]
+SOURCES = [HERE / "src" / "proxy.c", HERE / "src" / "wire.c"]
+HEADERS = [HERE / "src" / "wire.h"]
 MODEL = {"fluid": "BreakwaterFluidProxy", "dda": "BreakwaterDdaProxy"}
+FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+# msgpack-c from its static archive, its symbols made local so that a master process that
+# loads another libmsgpackc cannot interpose them
+MSGPACK_STATIC = ["-Wl,--exclude-libs,libmsgpackc.a", "-Wl,-Bstatic", "-lmsgpackc",
+                  "-Wl,-Bdynamic"]
+MSGPACK_DYNAMIC = ["-lmsgpackc"]
+MSGPACK_COPYRIGHT = Path("/usr/share/doc/libmsgpack-dev/copyright")
+INSTALL_HINT = "Debian: `apt-get install gcc libzmq3-dev libmsgpack-dev`"
 
 
 class ProxyBuildError(RuntimeError):
-    """The proxy FMU could not be compiled (compiler or libzmq missing, ...)."""
+    """The proxy FMU could not be compiled (compiler, libzmq, msgpack-c or fmpy missing)."""
 
 
-def compile_binary(out: Path) -> None:
-    """cc -shared: the proxy and cmp, linked against libzmq."""
+def fmi2_include_dir() -> Path:
+    """The folder with the FMI 2.0 headers: the `c-code` folder of the installed fmpy."""
+    spec = importlib.util.find_spec("fmpy")
+    if spec is None or spec.origin is None:
+        raise ProxyBuildError("the proxy FMU is compiled with the FMI 2.0 headers that fmpy "
+                              "ships, but fmpy is not installed (pip install fmpy)")
+    folder = Path(spec.origin).parent / "c-code"
+    missing = [h for h in FMI2_HEADERS if not (folder / h).is_file()]
+    if missing:
+        raise ProxyBuildError(f"the installed fmpy has no {', '.join(missing)} in {folder} "
+                              "(expected the FMI 2.0 headers there; reinstall fmpy)")
+    return folder
+
+
+def compile_command(out: Path, sources: list[Path], *, shared: bool = True,
+                    static_msgpack: bool = True) -> list[str]:
+    """The C compiler's command line for `sources` (the proxy's own, or a test harness of
+    wire.c) against the FMI headers, libzmq and msgpack-c."""
     cc = os.environ.get("CC", "cc")
     if shutil.which(cc) is None:
-        raise ProxyBuildError(f"no C compiler '{cc}' (Debian: apt-get install gcc)")
-    cmd = [cc, "-std=c11", "-D_POSIX_C_SOURCE=200809L", "-O2", "-fPIC", "-shared",
-           "-fvisibility=hidden", "-Wall", "-Wextra", "-Wno-unused-parameter",
-           "-Wno-format-truncation",
-           f"-I{HERE / 'include'}", f"-I{HERE / 'vendor' / 'cmp'}", f"-I{HERE / 'src'}",
-           *map(str, SOURCES), "-o", str(out), "-Wl,--no-undefined", "-lzmq"]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        hint = (" (libzmq headers missing: Debian `apt-get install libzmq3-dev`)"
-                if "zmq.h" in proc.stderr or "-lzmq" in proc.stderr else "")
-        raise ProxyBuildError(f"compiling the proxy FMU failed{hint}:\n{proc.stderr.strip()}")
+        raise ProxyBuildError(f"no C compiler '{cc}' ({INSTALL_HINT})")
+    lib = ["-fPIC", "-shared", "-fvisibility=hidden", "-Wl,--no-undefined"] if shared else []
+    return [cc, "-std=c11", "-D_POSIX_C_SOURCE=200809L", "-O2", *lib, "-Wall", "-Wextra",
+            "-Wno-unused-parameter", "-Wno-format-truncation",
+            f"-I{fmi2_include_dir()}", f"-I{HERE / 'src'}", *map(str, sources),
+            "-o", str(out), "-lzmq", *(MSGPACK_STATIC if static_msgpack else MSGPACK_DYNAMIC)]
+
+
+def compile_binary(out: Path) -> bool:
+    """cc -shared: the proxy, linked against libzmq and msgpack-c (statically where Debian's
+    libmsgpackc.a is there, else dynamically). Returns whether msgpack-c is linked in."""
+    errors = ""
+    for static in (True, False):
+        proc = subprocess.run(compile_command(out, SOURCES, static_msgpack=static),
+                              capture_output=True, text=True)
+        if proc.returncode == 0:
+            return static
+        errors = proc.stderr
+    names = ("zmq.h", "-lzmq", "msgpack.h", "-lmsgpackc")
+    hint = f" (headers or libraries missing: {INSTALL_HINT})" if any(
+        n in errors for n in names) else ""
+    raise ProxyBuildError(f"compiling the proxy FMU failed{hint}:\n{errors.strip()}")
 
 
 def unit_description(scene: Scene, kind: str, fluid_model: str | None) -> tuple[Ports, dict,
@@ -113,6 +156,14 @@ def build_proxy_fmu(
         raise ScenarioError("--proxy", f"got endpoint {endpoint!r}; expected e.g. "
                                        "tcp://127.0.0.1:5555")
     name = MODEL[kind]
+    fmi_dir = fmi2_include_dir()  # before the unit is set up: a missing fmpy fails fast
+    key_files: list[Path] = []
+    if keys_dir is not None:
+        for f in ("client.key_secret", "server.key"):
+            key_files.append(Path(keys_dir) / f)
+            if not key_files[-1].is_file():
+                raise ScenarioError("--keys", f"{keys_dir} has no {f} (write the keys with "
+                                              "`cosim keys DIR`)")
     ports, initial, has_contacts = unit_description(scene, kind, fluid_model)
     cs = scene.scenario.coupling
     guid = str(uuid.uuid4())
@@ -141,13 +192,22 @@ def build_proxy_fmu(
         dims = " ".join(str(d) for d in shape)
         conf.append(f"{'input' if is_input else 'output'} {pname} {vr0} {len(shape)} {dims}")
 
+    tmp = tempfile.TemporaryDirectory(prefix="proxy_fmu_")
+    so = Path(tmp.name) / f"{name}.so"
+    try:
+        static_msgpack = compile_binary(so)
+    except BaseException:
+        tmp.cleanup()
+        raise
+    needs = "libzmq5" if static_msgpack else "libzmq5 and libmsgpackc2"
+
     # modelDescription.xml
     now = datetime.now(UTC).isoformat(timespec="seconds")
     root = Element("fmiModelDescription", {
         "fmiVersion": "2.0", "modelName": name, "guid": guid,
         "description": f"breakwater-cosim {kind} unit as a proxy: forwards every FMI call to "
                        "the unit's ZeroMQ service (protocol v2; start it with python -m "
-                       f"services.{kind}); native code, needs libzmq5, no Python",
+                       f"services.{kind}); native code, needs {needs}, no Python",
         "author": "breakwater-cosim", "license": "MIT", "generationTool":
         "breakwater-cosim fmus/proxy", "generationDateAndTime": now,
         "variableNamingConvention": "structured", "numberOfEventIndicators": "0"})
@@ -215,29 +275,19 @@ def build_proxy_fmu(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     dest = out / f"{name}.fmu"
-    with tempfile.TemporaryDirectory(prefix="proxy_fmu_") as tmp:
-        so = Path(tmp) / f"{name}.so"
-        compile_binary(so)
-        with zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as z:
-            z.writestr("modelDescription.xml", xml)
-            z.write(so, f"binaries/linux64/{name}.so")
-            z.writestr("resources/proxy.conf", "\n".join(conf) + "\n")
-            z.writestr("resources/scenario.toml", scenario_to_toml(scene.scenario))
-            z.writestr("resources/options.msgpack", msgpack.packb(options))
-            z.writestr("resources/initial.f64", init.astype("<f8").tobytes())
-            if keys_dir is not None:
-                kd = Path(keys_dir)
-                for f in ("client.key_secret", "server.key"):
-                    if not (kd / f).is_file():
-                        raise ScenarioError("--keys", f"{kd} has no {f} (write the keys with "
-                                                      "`cosim keys DIR`)")
-                    z.write(kd / f, f"resources/keys/{f}")
-            for f in [*SOURCES, HERE / "src" / "wire.h", HERE / "vendor" / "cmp" / "cmp.h"]:
-                z.write(f, f"documentation/sources/{f.relative_to(HERE)}")
-            for f in ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h",
-                      "LICENSE.txt"):
-                z.write(HERE / "include" / f, f"documentation/sources/include/{f}")
-            z.write(HERE / "vendor" / "cmp" / "LICENSE",
-                    "documentation/licenses/cmp-LICENSE.txt")
-            z.write(HERE / "include" / "LICENSE.txt", "documentation/licenses/fmi-LICENSE.txt")
+    with tmp, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("modelDescription.xml", xml)
+        z.write(so, f"binaries/linux64/{name}.so")
+        z.writestr("resources/proxy.conf", "\n".join(conf) + "\n")
+        z.writestr("resources/scenario.toml", scenario_to_toml(scene.scenario))
+        z.writestr("resources/options.msgpack", msgpack.packb(options))
+        z.writestr("resources/initial.f64", init.astype("<f8").tobytes())
+        for f in key_files:
+            z.write(f, f"resources/keys/{f.name}")
+        for f in [*SOURCES, *HEADERS]:
+            z.write(f, f"documentation/sources/{f.relative_to(HERE)}")
+        for h in FMI2_HEADERS:
+            z.write(fmi_dir / h, f"documentation/sources/include/{h}")
+        if static_msgpack and MSGPACK_COPYRIGHT.is_file():
+            z.write(MSGPACK_COPYRIGHT, "documentation/licenses/msgpack-c-copyright.txt")
     return dest

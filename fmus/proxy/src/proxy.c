@@ -14,7 +14,7 @@
  * reason logged (category logStatusError) and kept in the `last_error` String. A REQ socket
  * that timed out is closed and a fresh one connected for the next request.
  *
- * Variables (value references are written by fmus/proxy.py into resources/proxy.conf and
+ * Variables (value references are written by fmus/proxy/build.py into resources/proxy.conf and
  * modelDescription.xml alike): the ports as indexed Reals (`pose[0]`..), parameters
  * timeout_s, setup_timeout_s, endpoint, keys_dir; last_error; contacts (DDA unit).
  */
@@ -77,8 +77,10 @@ typedef struct {
     int contacts_fresh;
     int curve;
     char server_key[41], public_key[41], secret_key[41];
-    zmq_msg_t reply;
+    zmq_msg_t reply;    /* the last reply's frame ... */
     int reply_open;
+    msgpack_unpacked doc; /* ... and its values, which point into it */
+    int doc_open;
 } proxy_t;
 
 typedef struct {
@@ -202,7 +204,7 @@ static char *base64(const unsigned char *d, size_t n) {
     return o;
 }
 
-/* ---- configuration (resources/proxy.conf, written by fmus/proxy.py) ------------------ */
+/* ---- configuration (resources/proxy.conf, written by fmus/proxy/build.py) ----------- */
 
 static int load_config(proxy_t *p, char *why, size_t why_n) {
     char path[PATH_MAX + 32];
@@ -283,6 +285,10 @@ static int load_config(proxy_t *p, char *why, size_t why_n) {
         snprintf(why, why_n, "cannot read scenario.toml / options.msgpack in %s", p->resources);
         return 0;
     }
+    if (!wire_is_one_map(p->options, p->options_len)) {
+        snprintf(why, why_n, "%s/options.msgpack is not one msgpack map", p->resources);
+        return 0;
+    }
     /* outputs at the start (raw little-endian float64 in value-reference order) */
     size_t n = 0;
     res_path(p, "initial.f64", path, sizeof path);
@@ -358,11 +364,19 @@ static int load_keys(proxy_t *p) {
 
 /* ---- the REQ socket ------------------------------------------------------------------ */
 
-static void disconnect(proxy_t *p) {
+static void release_reply(proxy_t *p) {
+    if (p->doc_open) {
+        msgpack_unpacked_destroy(&p->doc);
+        p->doc_open = 0;
+    }
     if (p->reply_open) {
         zmq_msg_close(&p->reply);
         p->reply_open = 0;
     }
+}
+
+static void disconnect(proxy_t *p) {
+    release_reply(p);
     if (p->sock) {
         int linger = 0;
         zmq_setsockopt(p->sock, ZMQ_LINGER, &linger, sizeof linger);
@@ -398,18 +412,16 @@ static double now_s(void) {
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-/* Send one request and wait at most `timeout` s for its reply; the reply map's span in
- * *reply (valid until the next request). Returns 1 when the reply says ok. */
-static int request(proxy_t *p, const char *op, wbuf_t *w, double timeout, span_t *reply) {
+/* Send one request and wait at most `timeout` s for its reply; the reply map in *reply
+ * (valid until the next request). Returns 1 when the reply says ok. */
+static int request(proxy_t *p, const char *op, wbuf_t *w, double timeout,
+                   const msgpack_object **reply) {
     if (w->failed) return FAIL0(p, "'%s': out of memory encoding the request", op);
     if (!p->sock && !connect_sock(p)) return 0;
-    if (p->reply_open) {
-        zmq_msg_close(&p->reply);
-        p->reply_open = 0;
-    }
+    release_reply(p);
     int ms = timeout > 2e6 ? 2000000000 : (int)(timeout * 1000.0);
     zmq_setsockopt(p->sock, ZMQ_SNDTIMEO, &ms, sizeof ms);
-    if (zmq_send(p->sock, w->data, w->len, 0) < 0) {
+    if (zmq_send(p->sock, w->buf.data, w->buf.size, 0) < 0) {
         int e = errno;
         disconnect(p);
         return FAIL0(p, "could not send '%s' to %s: %s", op, p->endpoint, zmq_strerror(e));
@@ -441,16 +453,20 @@ static int request(proxy_t *p, const char *op, wbuf_t *w, double timeout, span_t
         return FAIL0(p, "'%s': receiving the reply from %s: %s", op, p->endpoint,
                     zmq_strerror(e));
     }
-    span_t msg = {(const unsigned char *)zmq_msg_data(&p->reply), zmq_msg_size(&p->reply)};
-    span_t ok, err, text;
+    if (!wire_parse(&p->doc, zmq_msg_data(&p->reply), zmq_msg_size(&p->reply)))
+        return FAIL0(p, "'%s': malformed reply from %s (not one msgpack value)", op,
+                    p->endpoint);
+    p->doc_open = 1;
+    const msgpack_object *msg = &p->doc.data;
+    span_t text;
     int is_ok = 0;
-    if (!span_is_map(msg) || !map_get(msg, "ok", &ok) || !span_bool(ok, &is_ok))
+    if (!obj_bool(map_get(msg, "ok"), &is_ok))
         return FAIL0(p, "'%s': malformed reply from %s (not a protocol map with \"ok\")", op,
                     p->endpoint);
     if (!is_ok) {
-        if (map_get(msg, "error", &err) && span_str(err, &text))
-            return FAIL0(p, "unit '%s': '%s' failed: %.*s", p->unit, op, (int)text.n,
-                        (const char *)text.p);
+        if (obj_str(map_get(msg, "error"), &text))
+            return FAIL0(p, "unit '%s': '%s' failed: %.*s", p->unit, op,
+                        (int)(text.n < 2000 ? text.n : 2000), text.p);
         return FAIL0(p, "unit '%s': '%s' failed (no reason given)", p->unit, op);
     }
     *reply = msg;
@@ -460,7 +476,7 @@ static int request(proxy_t *p, const char *op, wbuf_t *w, double timeout, span_t
 static void begin(wbuf_t *w, const proxy_t *p, const char *op, uint32_t extra) {
     wbuf_init(w);
     int with_lease = p->lease[0] != 0;
-    if (!cmp_write_map(&w->cmp, 1 + (uint32_t)with_lease + extra)) w->failed = 1;
+    wbuf_map(w, 1 + (uint32_t)with_lease + extra);
     wbuf_str(w, "op");
     wbuf_str(w, op);
     if (with_lease) {
@@ -471,7 +487,7 @@ static void begin(wbuf_t *w, const proxy_t *p, const char *op, uint32_t extra) {
 
 static int simple(proxy_t *p, const char *op, double timeout) {
     wbuf_t w;
-    span_t reply;
+    const msgpack_object *reply;
     begin(&w, p, op, 0);
     int ok = request(p, op, &w, timeout, &reply);
     wbuf_free(&w);
@@ -480,35 +496,33 @@ static int simple(proxy_t *p, const char *op, double timeout) {
 
 /* ---- protocol steps ------------------------------------------------------------------ */
 
-static int check_ports(proxy_t *p, span_t reply) {
-    span_t ports, list;
-    if (!map_get(reply, "ports", &ports)) return 1; /* nothing to check against */
+static int check_ports(proxy_t *p, const msgpack_object *reply) {
+    const msgpack_object *ports = map_get(reply, "ports");
+    if (!ports) return 1; /* nothing to check against */
     for (int k = 0; k < 2; k++) {
-        if (!map_get(ports, k ? "outputs" : "inputs", &list)) continue;
-        size_t pos = 0;
-        uint32_t left = 0;
-        span_t item, name, nm, shape;
-        while (array_next(list, &pos, &left, &item)) {
-            if (!map_get(item, "name", &name) || !span_str(name, &nm)) continue;
+        const msgpack_object *list = map_get(ports, k ? "outputs" : "inputs");
+        if (!obj_is_array(list)) continue;
+        for (uint32_t j = 0; j < list->via.array.size; j++) {
+            const msgpack_object *item = &list->via.array.ptr[j];
+            const msgpack_object *shape = map_get(item, "shape");
+            span_t nm;
+            if (!obj_str(map_get(item, "name"), &nm) || !obj_is_array(shape)) continue;
             for (int i = 0; i < p->nports; i++) {
                 port_t *pt = &p->ports[i];
                 if (pt->is_input != !k || !span_eq(nm, pt->name)) continue;
-                if (!map_get(item, "shape", &shape)) continue;
-                size_t sp = 0, n = 1;
-                uint32_t sl = 0;
-                span_t d;
-                while (array_next(shape, &sp, &sl, &d)) {
-                    rbuf_t r;
-                    cmp_object_t o;
-                    rbuf_init(&r, d.p, d.n);
+                size_t n = 1;
+                int bad = 0;
+                for (uint32_t d = 0; d < shape->via.array.size; d++) {
                     int64_t v = 0;
-                    if (cmp_read_object(&r.cmp, &o)) {
-                        if (o.type == CMP_TYPE_POSITIVE_FIXNUM || o.type == CMP_TYPE_UINT8) v = o.as.u8;
-                        else if (o.type == CMP_TYPE_UINT16) v = o.as.u16;
-                        else if (o.type == CMP_TYPE_UINT32) v = o.as.u32;
-                    }
-                    n *= (size_t)v;
+                    if (!obj_int(&shape->via.array.ptr[d], &v) || v < 0 ||
+                        (v > 0 && n > SIZE_MAX / (size_t)v))
+                        bad = 1;
+                    else
+                        n *= (size_t)v;
                 }
+                if (bad)
+                    return FAIL0(p, "the service's unit reports a malformed shape for '%s'",
+                                 pt->name);
                 if (n != pt->n)
                     return FAIL0(p, "the service's unit has %zu values of '%s', this FMU %zu: "
                                    "it was built for another scenario", n, pt->name, pt->n);
@@ -518,43 +532,47 @@ static int check_ports(proxy_t *p, span_t reply) {
     return 1;
 }
 
-static int take_outputs(proxy_t *p, span_t outputs, const char *op) {
+static int take_outputs(proxy_t *p, const msgpack_object *outputs, const char *op) {
     for (int i = 0; i < p->nports; i++) {
         port_t *pt = &p->ports[i];
-        span_t v;
         char why[256];
-        int64_t shape[MAX_DIMS];
-        int nd = 0;
         if (pt->is_input) continue;
-        if (!map_get(outputs, pt->name, &v))
+        const msgpack_object *v = map_get(outputs, pt->name);
+        if (!v)
             return FAIL0(p, "unit '%s': '%s' reply has no output '%s'", p->unit, op, pt->name);
-        if (!span_nd(v, p->reals + pt->vr0, pt->n, shape, &nd, why, sizeof why))
+        if (!obj_nd(v, p->reals + pt->vr0, pt->n, why, sizeof why))
             return FAIL0(p, "unit '%s': output '%s': %s", p->unit, pt->name, why);
     }
     return 1;
 }
 
 static fmi2Status open_session(proxy_t *p) {
-    span_t reply, v, s;
+    const msgpack_object *reply, *v;
+    span_t s;
     if (!load_keys(p) || !connect_sock(p)) return fmi2Error;
     double ping_s = p->timeout_s < 10.0 ? p->timeout_s : 10.0;
     if (!simple(p, "ping", ping_s)) return fmi2Error;
     wbuf_t w;
     begin(&w, p, "setup", 2);
     wbuf_str(&w, "scenario");
-    if (!cmp_write_str(&w.cmp, p->scenario, (uint32_t)p->scenario_len)) w.failed = 1;
+    wbuf_strn(&w, p->scenario, p->scenario_len);
     wbuf_str(&w, "options");
     wbuf_raw(&w, p->options, p->options_len);
     int ok = request(p, "setup", &w, p->setup_timeout_s, &reply);
     wbuf_free(&w);
     if (!ok || !check_ports(p, reply)) return fmi2Error;
     p->lease[0] = 0;
-    if (map_get(reply, "lease", &v) && span_str(v, &s) && s.n < sizeof p->lease) {
+    v = map_get(reply, "lease");
+    if (v && !obj_is_nil(v)) {
+        if (!obj_str(v, &s) || s.n == 0 || s.n >= sizeof p->lease || memchr(s.p, 0, s.n))
+            return FAIL(p, "unit '%s': 'setup' reply has a malformed lease (expected a str "
+                           "of 1 to %zu characters)", p->unit, sizeof p->lease - 1);
         memcpy(p->lease, s.p, s.n);
         p->lease[s.n] = 0;
     }
     /* a service that reports the unit's outputs at the start is believed over the build's */
-    if (map_get(reply, "outputs", &v) && span_is_map(v) && !take_outputs(p, v, "setup"))
+    v = map_get(reply, "outputs");
+    if (obj_is_map(v) && !take_outputs(p, v, "setup"))
         return fmi2Error;
     logmsg(p, fmi2OK, "logAll", "unit '%s' set up at %s%s%s", p->unit, p->endpoint,
            p->lease[0] ? " (lease held)" : "", p->curve ? " over CURVE" : "");
@@ -754,16 +772,24 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 }
 
 static fmi2Status fetch_contacts(proxy_t *p) {
-    span_t reply, v;
+    const msgpack_object *reply, *v;
     wbuf_t w;
     begin(&w, p, "contacts", 0);
     int ok = request(p, "contacts", &w, p->timeout_s, &reply);
     wbuf_free(&w);
     if (!ok) return fmi2Error;
     char *text = NULL;
-    if (!map_get(reply, "contacts", &v) || span_is_nil(v)) text = dup_str("");
-    else if (span_is_map(v)) text = base64(v.p, v.n);
-    else return FAIL(p, "unit '%s': 'contacts' reply is neither a map nor nil", p->unit);
+    v = map_get(reply, "contacts");
+    if (!v || obj_is_nil(v)) {
+        text = dup_str("");
+    } else if (obj_is_map(v)) {
+        size_t n = 0;
+        char *bytes = obj_encode(v, &n);
+        text = bytes ? base64((const unsigned char *)bytes, n) : NULL;
+        free(bytes);
+    } else {
+        return FAIL(p, "unit '%s': 'contacts' reply is neither a map nor nil", p->unit);
+    }
     if (!text) return FAIL(p, "contacts: out of memory");
     free(p->contacts_b64);
     p->contacts_b64 = text;
@@ -817,16 +843,16 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
         return FAIL(p, "doStep at t = %g s: the unit is not set up (%s)", t,
                     p->last_error && p->last_error[0] ? p->last_error : "wrong state");
     wbuf_t w;
-    span_t reply, outputs;
+    const msgpack_object *reply, *outputs;
     begin(&w, p, "step", 3);
     wbuf_str(&w, "t");
-    if (!cmp_write_double(&w.cmp, t)) w.failed = 1;
+    wbuf_double(&w, t);
     wbuf_str(&w, "dt");
-    if (!cmp_write_double(&w.cmp, h)) w.failed = 1;
+    wbuf_double(&w, h);
     wbuf_str(&w, "inputs");
     uint32_t nin = 0;
     for (int i = 0; i < p->nports; i++) nin += (uint32_t)p->ports[i].is_input;
-    if (!cmp_write_map(&w.cmp, nin)) w.failed = 1;
+    wbuf_map(&w, nin);
     for (int i = 0; i < p->nports; i++) {
         const port_t *pt = &p->ports[i];
         if (!pt->is_input) continue;
@@ -838,8 +864,10 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     p->contacts_fresh = 0;
     if (!ok) return logmsg(p, fmi2Error, "logStatusError", "doStep at t = %g s failed: %s", t,
                            p->last_error), fmi2Error;
-    if (!map_get(reply, "outputs", &outputs) || !take_outputs(p, outputs, "step"))
-        return fmi2Error;
+    outputs = map_get(reply, "outputs");
+    if (!obj_is_map(outputs))
+        return FAIL(p, "unit '%s': 'step' reply has no outputs map", p->unit);
+    if (!take_outputs(p, outputs, "step")) return fmi2Error;
     p->time = t + h;
     return fmi2OK;
 }
@@ -922,14 +950,15 @@ static void pstate_free(pstate_t *s) {
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
     proxy_t *p = (proxy_t *)c;
-    span_t reply, v, bytes;
+    const msgpack_object *reply;
+    span_t bytes;
     if (p->phase != PH_STEPPING) return FAIL(p, "getFMUstate: the unit is not set up");
     wbuf_t w;
     begin(&w, p, "save", 0);
     int ok = request(p, "save", &w, p->timeout_s, &reply);
     wbuf_free(&w);
     if (!ok) return fmi2Error;
-    if (!map_get(reply, "state", &v) || !span_bin(v, &bytes))
+    if (!obj_bin(map_get(reply, "state"), &bytes))
         return FAIL(p, "unit '%s': 'save' reply has no binary state", p->unit);
     pstate_t *s = (pstate_t *)calloc(1, sizeof(pstate_t));
     if (s) {
@@ -953,14 +982,14 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
     proxy_t *p = (proxy_t *)c;
     pstate_t *s = (pstate_t *)state;
-    span_t reply;
+    const msgpack_object *reply;
     if (!s || memcmp(s->magic, STATE_MAGIC, 8) != 0 || s->nreals != p->nreals)
         return FAIL(p, "setFMUstate: not a state of this FMU");
     if (p->phase != PH_STEPPING) return FAIL(p, "setFMUstate: the unit is not set up");
     wbuf_t w;
     begin(&w, p, "restore", 1);
     wbuf_str(&w, "state");
-    if (!cmp_write_bin(&w.cmp, s->bytes, (uint32_t)s->nbytes)) w.failed = 1;
+    wbuf_bin(&w, s->bytes, s->nbytes);
     int ok = request(p, "restore", &w, p->timeout_s, &reply);
     wbuf_free(&w);
     if (!ok) return fmi2Error;
