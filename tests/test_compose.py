@@ -132,6 +132,33 @@ def test_compose_file_orders_checks_and_secures_the_stack() -> None:
                                    "client_key_secret"}
 
 
+def test_units_bind_all_interfaces_only_with_curve_keys(tmp_path) -> None:
+    """Secure default: the units listen on 0.0.0.0 in their containers, which only the
+    server's CURVE keys make safe. No command, healthcheck or image asks for --insecure, the
+    images set no COSIM_KEYS_DIR, and a unit started as its compose command but without the
+    keys (the image run on its own, or the secrets left out) refuses to serve
+    (services/protocol/server.py: a non-loopback bind needs keys or --insecure)."""
+    doc = interpolate(_load(), {})
+    for name in ("fluid", "dda"):
+        s = doc["services"][name]
+        image = dockerfile(ROOT / s["build"]["dockerfile"])
+        argv = [*image["entrypoint"], *s["command"], *s["healthcheck"]["test"], *image["cmd"]]
+        assert "--insecure" not in argv and "COSIM_KEYS_DIR" not in image["env"]
+        keys = s["environment"]["COSIM_KEYS_DIR"]
+        targets = {x["target"] for x in s["secrets"]}
+        assert {f"{keys}/server.key_secret", f"{keys}/authorized_clients/client.key"} <= targets
+        bind = s["command"][s["command"].index("--bind") + 1]
+        assert bind.startswith("tcp://0.0.0.0:")
+        port = _free_port()  # refused before it binds; a free port all the same
+        cmd = [sys.executable if a == "python" else a for a in s["command"]]
+        cmd[cmd.index(bind)] = f"tcp://0.0.0.0:{port}"
+        env = {**image["env"], "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
+        proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
+                              timeout=300)
+        assert proc.returncode == 2 and "without CURVE keys" in proc.stderr, proc.stderr[-800:]
+        assert "serving" not in proc.stderr
+
+
 def dockerfile(path: Path) -> dict:
     """WORKDIR, ENV, ENTRYPOINT and CMD of a Dockerfile (the forms ours use)."""
     out: dict = {"env": {}, "entrypoint": [], "cmd": [], "workdir": "/"}
@@ -341,11 +368,20 @@ def test_the_three_services_run_as_compose_starts_them(world_tmp) -> None:
                             engine.environment(doc, "orchestrator"),
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         out, _ = orch.communicate(timeout=900)
+        log_path = engine.host_out / "compose-paper-caisson" / "run.mcap"
+        first = log_path.read_bytes() if log_path.exists() else None
+        # a second `compose up` into the same ./out: refused, the first run left as it was
+        again = engine.popen(engine.argv(doc, "orchestrator"),
+                             engine.environment(doc, "orchestrator"),
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        out_again, _ = again.communicate(timeout=300)
     finally:
         engine.stop()
     logs = "".join((tmp_path / f"{s}.log").read_text() for s in ("fluid", "dda"))
     assert orch.returncode == 0, out.decode()[-3000:] + logs[-2000:]
     run_dir = engine.host_out / "compose-paper-caisson"
+    assert again.returncode != 0 and b"already holds a run" in out_again, out_again[-2000:]
+    assert (run_dir / "run.mcap").read_bytes() == first
     assert (run_dir / "run.mcap").stat().st_uid == uid  # written by the container's user
     got = read_run(run_dir / "run.mcap")
     assert got.status["status"] == "completed"

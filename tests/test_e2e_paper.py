@@ -275,8 +275,12 @@ def test_jacobi_over_zmq_steps_both_units_at_once(services, tmp_path) -> None:
 
 
 def test_fmu_transport_gives_the_inproc_poses(paper_run, tmp_path) -> None:
-    """The units as FMI 2.0 FMUs stepped through fmpy (in a subprocess: pythonfmu allows one
-    instance of a model per process): the poses equal the in-process run's."""
+    """The units as FMI 2.0 FMUs (pythonfmu) stepped through fmpy by `cosim run --set
+    coupling.transport="fmu"`, started as a user starts it, in a process of its own: the
+    poses equal the in-process run's to 1e-12 m. The FMUs have no one-instance-per-process
+    limit (they declare canBeInstantiatedOnlyOncePerProcess="false" and
+    tests/test_fmu_semantics.py steps several instances of one FMU in a process); the
+    subprocess is the command as a user runs it, with its own exit status."""
     import subprocess
     import sys
 
