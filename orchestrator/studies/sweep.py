@@ -13,8 +13,8 @@ How a variant runs:
 - on the local pool, in a fresh worker process (one task per process), through
   orchestrator.commands.run, the module behind `cosim run`;
 - on Dask, as a `python -m orchestrator.cli run ...` subprocess of the worker: Dask runs tasks
-  in worker threads, while a run owns process-wide state (stdout, the collector, pythonfmu's
-  one instance per process), so each gets a process of its own.
+  in worker threads, while a run owns process-wide state (stdout, the collector), so each
+  gets a process of its own.
 Workers must see the scenario file and the output folder at the same paths (a shared file
 system on a real cluster).
 

@@ -86,8 +86,8 @@ def zmq_units(cs: CouplingSettings, fluid_model: str | None = None) -> tuple[Uni
 
 def fmu_units(scene: Scene, fluid_model: str | None = None) -> tuple[Unit, Unit]:
     """Both units as FMI 2.0 co-simulation FMUs (fmus.build) built for this scene into a
-    temporary directory, stepped through fmpy (fmus.host.FmuUnit). pythonfmu allows one
-    instance of a model per process, which is what one `cosim run` needs."""
+    temporary directory, stepped through fmpy (fmus.host.FmuUnit), one instance of each in
+    this process (the FMUs allow several per process)."""
     import atexit
     import shutil
     import tempfile
