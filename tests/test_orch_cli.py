@@ -218,3 +218,17 @@ def test_zmq_transport_without_a_service_is_a_clear_error(tmp_path, capsys, monk
     assert code == 2
     err = capsys.readouterr().err
     assert "[coupling.fluid_endpoint]" in err and "is the service running?" in err
+
+
+def test_replay_refuses_a_folder_that_holds_a_replay(toys, tmp_path, capsys) -> None:
+    """A second replay into the same folder is refused (outputs are never lost) unless
+    --overwrite is given; the first replay's log is left as it was."""
+    out = tmp_path / "r"
+    main(["run", SCEN, "--out", str(out), *SHORT])
+    assert main(["replay", str(out / "run.mcap"), "--no-progress"]) == 0
+    first = (out / "replay" / "replay.mcap").read_bytes()
+    capsys.readouterr()
+    assert main(["replay", str(out / "run.mcap"), "--no-progress"]) == 2
+    assert "already holds a run (replay.mcap" in capsys.readouterr().err
+    assert (out / "replay" / "replay.mcap").read_bytes() == first
+    assert main(["replay", str(out / "run.mcap"), "--no-progress", "--overwrite"]) == 0

@@ -1,7 +1,8 @@
 """`cosim replay RUN.mcap`: drive a fresh DDA unit from the recorded pressure stream (one-way
 runs) with the recorded scenario, changed by --set KEY=VALUE or replaced by --scenario;
 writes DIR/replay.mcap (a run log of its own) and prints how far the poses moved from the
-recording."""
+recording. Like `cosim run`, it refuses a folder that already holds a replay unless
+--overwrite is given."""
 
 from __future__ import annotations
 
@@ -9,6 +10,8 @@ import argparse
 import json
 import sys
 from pathlib import Path
+
+REPLAY_FILES = ("replay.mcap", "replay.mcap.partial", "summary.json", "scenario.toml")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -19,6 +22,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="change a key of the recorded scenario, e.g. "
                    "contact.friction_coefficient=0.4 (repeatable)")
     p.add_argument("--out", metavar="DIR", help="output directory (default: RUN's dir/replay)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the replay already in the output directory (default: refuse)")
     p.add_argument("--allow-two-way", action="store_true",
                    help="replay a two-way run anyway (the fluid's response to the new motion "
                    "is then missing)")
@@ -27,6 +32,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from orchestrator.cli import UserError
+    from orchestrator.commands.run import check_output_dir
     from orchestrator.observers.mcap_log import McapLogger
     from orchestrator.observers.progress import ProgressBar
     from orchestrator.readback import read_run
@@ -56,6 +62,8 @@ def run(args: argparse.Namespace) -> int:
     scene = build_scene(sc, text)
     mapping = probe_map(data, scene)
     out = Path(args.out) if args.out else data.path.parent / "replay"
+    check_output_dir(out, "--out" if args.out else "replay folder", args.overwrite,
+                     REPLAY_FILES)
     out.mkdir(parents=True, exist_ok=True)
     resolved = scenario_to_toml(sc)
     (out / "scenario.toml").write_text(resolved, encoding="utf-8")

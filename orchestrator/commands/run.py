@@ -43,15 +43,16 @@ def output_dir(args_out: str | None, scenario) -> Path:
     return default_output_dir(scenario.output.dir, scenario.meta.name)
 
 
-def check_output_dir(out: Path, key: str, overwrite: bool) -> None:
+def check_output_dir(out: Path, key: str, overwrite: bool,
+                     files: tuple[str, ...] = RUN_FILES) -> None:
     """Refuse, before anything is written, an output folder that is a file, that cannot be
-    written, or that already holds a run (unless `overwrite`)."""
+    written, or that already holds a run's `files` (unless `overwrite`)."""
     from orchestrator.cli import UserError
 
     if out.exists() and not out.is_dir():
         raise UserError(f"[{key}] {out} exists and is not a folder")
     if out.is_dir():
-        there = [f for f in RUN_FILES if (out / f).exists()]
+        there = [f for f in files if (out / f).exists()]
         if there and not overwrite:
             raise UserError(f"[{key}] {out} already holds a run ({', '.join(there)}); pass "
                             "--overwrite to replace it, or choose another --out")
