@@ -68,6 +68,10 @@ services:
       - --out
       - out/compose-paper-caisson
       - --no-progress
+      - --fluid
+      - ${COSIM_FLUID:-auto}
+      - --set
+      - fluid.proceed_outside_validity=${COSIM_PROCEED_OUTSIDE_VALIDITY:-false}
       - --set
       - coupling.duration_s=${COSIM_DURATION_S:-30}
       - --set

@@ -352,7 +352,10 @@ def test_the_three_services_run_as_compose_starts_them(world_tmp) -> None:
     from orchestrator.readback import read_run
 
     uid, gid, python, pythonpath = _unprivileged()
-    env = {"COSIM_UID": str(uid), "COSIM_GID": str(gid), "COSIM_DURATION_S": DURATION}
+    # SGN (run although its envelope refuses the overtopped paper scene): the deployment is
+    # tested here, not the fluid model `auto` picks (OpenFOAM)
+    env = {"COSIM_UID": str(uid), "COSIM_GID": str(gid), "COSIM_DURATION_S": DURATION,
+           "COSIM_FLUID": "sgn", "COSIM_PROCEED_OUTSIDE_VALIDITY": "true"}
     doc = interpolate(_load(), env)
     assert doc["services"]["orchestrator"]["user"] == f"{uid}:{gid}"
     tmp_path = world_tmp
@@ -387,7 +390,8 @@ def test_the_three_services_run_as_compose_starts_them(world_tmp) -> None:
     assert got.status["status"] == "completed"
     ref_dir = tmp_path / "inproc"
     assert main(["run", str(ROOT / "scenarios/paper-caisson.toml"), "--out", str(ref_dir),
-                 "--no-progress", "--set", f"coupling.duration_s={DURATION}"]) == 0
+                 "--no-progress", "--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true",
+                 "--set", f"coupling.duration_s={DURATION}"]) == 0
     ref = read_run(ref_dir / "run.mcap")
     assert got.n_windows == ref.n_windows == round(float(DURATION) / 0.01)
     assert np.abs(got.pose - ref.pose).max() <= 1e-12

@@ -28,7 +28,9 @@ from services.scene import load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = str(ROOT / "scenarios/paper-caisson.toml")
-SETS = ["coupling.duration_s=0.05"]
+# SGN on the paper scene although its envelope refuses the overtopped scene (the FMUs are
+# what is tested here, not the fluid)
+SETS = ["coupling.duration_s=0.05", "fluid.proceed_outside_validity=true"]
 
 
 @pytest.fixture(scope="module")
@@ -172,7 +174,7 @@ def test_requirements_name_what_the_fmus_import(tmp_path) -> None:
     from orchestrator.cli import main
 
     assert main(["build-fmus", SCEN, "--out", str(tmp_path), "--requirements", "--set",
-                 SETS[0], "--fluid", "sgn"]) == 0
+                 SETS[0], "--set", SETS[1], "--fluid", "sgn"]) == 0
     lines = (tmp_path / "requirements.txt").read_text().splitlines()
     names = {ln.partition("==")[0] for ln in lines}
     assert {"numpy", "scipy", "numba", "pydantic", "msgpack", "shapely"} <= names
