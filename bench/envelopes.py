@@ -40,6 +40,10 @@ errors validity.py draws the envelopes from, and a cost per cell-step per model 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/envelopes.py [--only analytic,sgn]
         [--openfoam wall,beach] [--merge]
 
+(the OpenFOAM beach point of the committed table came from
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/envelopes.py --only openfoam:coarse
+        --openfoam beach --merge)
+
 --merge keeps the existing JSON's points that are not run this time (OpenFOAM is costly: the
 reduced models can be re-measured alone, and the reverse). The JSON is written after every
 point.
@@ -147,6 +151,20 @@ class Run:
     steps: int
     scene: object = None
     wall_eta: np.ndarray | None = None  # the model's own run-up at the wall, if it states one
+    # per window, the largest still-water depth at which the model's breaking switch is on
+    # (seaward of the still shoreline; 0 where none is): SGN's, for the beach breaking check
+    breaking_depth: np.ndarray | None = None
+
+
+def _breaking_depth(impl) -> float | None:
+    """Largest still-water depth (m) over the cells SGN flags as breaking seaward of the still
+    shoreline (its Kazolea / Tonelli-Petti switch); None for a model without one."""
+    flags = getattr(impl, "breaking", None)
+    if flags is None:
+        return None
+    depth = impl.still - impl.b
+    on = flags & (depth > 0)
+    return float(depth[on].max()) if on.any() else 0.0
 
 
 def _cells_of_case(case: Path) -> int:
@@ -195,11 +213,14 @@ def run_unit(config: Config, scenario: str, overrides: list[str], duration: floa
         # gauges in front of the wall are the linear superposition; its wall value is not)
         wall_eta_of = getattr(unit.impl, "wall_eta", None) if scene.wall is not None else None
         wall_eta = np.empty(n) if wall_eta_of is not None else None
+        brk = np.zeros(n) if _breaking_depth(unit.impl) is not None else None
         for k in range(n):
             out = unit.step(k * WINDOW, WINDOW, {"pose": pose})
             eta[k] = out["eta"]
             if wall_eta is not None:
                 wall_eta[k] = wall_eta_of()
+            if brk is not None:
+                brk[k] = _breaking_depth(unit.impl)
             if face.any():
                 force[k] = float(np.sum(-out["pressure"][face] * nx * lengths))
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -213,7 +234,7 @@ def run_unit(config: Config, scenario: str, overrides: list[str], duration: floa
             cells, steps = int(impl.n), int(impl.steps)
         else:
             cells, steps = 0, n
-    return Run(times, eta, force, wall, cpu, cells, steps, scene, wall_eta)
+    return Run(times, eta, force, wall, cpu, cells, steps, scene, wall_eta, brk)
 
 
 def _cost(run: Run, duration: float, model: str) -> dict:
@@ -354,6 +375,10 @@ def beach_point(config: Config, hd: float) -> dict:
                      -np.inf)
     runup, t_runup = peak(shore, run.t)
     over = runup >= (crest_h - d) - 1e-3 * d  # the tongue reached the top of the beach
+    # the model's own breaking criterion against the laboratory onset: how deep the water is
+    # where its breaking switch turns on before the peak run-up
+    switch = ({} if run.breaking_depth is None else {"model_breaking_depth_over_d": float(
+        run.breaking_depth[run.t <= t_runup + 1e-9].max(initial=0.0)) / d})
     return {"case": "beach", "H_over_d": hd, "slope": BEACH_COT, "breaking": breaking,
             "start_crest_m": x0, "toe_x_m": toe, "beach_top_over_d": crest_h / d - 1,
             "beach_top_capped": capped, "runup": runup / d, "runup_reference": r_ref,
@@ -361,7 +386,7 @@ def beach_point(config: Config, hd: float) -> dict:
                 hd, BEACH_COT, breaking)) / r_ref,
             "runup_error": runup / d / r_ref - 1, "runup_is_lower_bound": bool(over),
             "peak_at_end": bool(t_runup > duration - 2 * WINDOW), "t_runup_s": t_runup,
-            "gauge_spacing_m": float(xg[1] - xg[0]), **_cost(run, duration, config.model)}
+            "gauge_spacing_m": float(xg[1] - xg[0]), **switch, **_cost(run, duration, config.model)}
 
 
 # ---- the whole table --------------------------------------------------------------------
@@ -553,7 +578,8 @@ def summary(budget: float = 0.05) -> str:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", default="analytic,sgn,openfoam",
-                    help="models to run (comma-separated; default all)")
+                    help="models or model:resolution labels to run (comma-separated; "
+                    "default all), e.g. openfoam:coarse")
     ap.add_argument("--openfoam", default="wall,beach",
                     help="OpenFOAM cases to run: wall, beach (comma-separated)")
     ap.add_argument("--merge", action="store_true",
@@ -571,8 +597,8 @@ def main() -> int:
         return 0
     cfgs = configs()
     models = set(filter(None, args.only.split(",")))
-    labels = [lb for lb, c in cfgs.items() if c.model in models]
-    if "openfoam" in models:
+    labels = [lb for lb, c in cfgs.items() if c.model in models or lb in models]
+    if any(lb.startswith("openfoam") for lb in labels):
         from services.fluid.models.openfoam.environment import unavailable_reason
 
         why = unavailable_reason()
