@@ -220,6 +220,10 @@ def chart(rows: list[dict], path: Path) -> None:
             if pts:
                 ax.loglog([r["cpu_s"] for r in pts], [max(r["error"], 1e-4) for r in pts],
                           marker, color=colour, label=model, ms=7, ls="none")
+                for r in pts:
+                    ax.annotate(r["resolution"].removeprefix("cell "),
+                                (r["cpu_s"], max(r["error"], 1e-4)), fontsize=6,
+                                textcoords="offset points", xytext=(4, 3), color=colour)
         front = pareto(sel)
         ax.loglog([r["cpu_s"] for r in front], [max(r["error"], 1e-4) for r in front], "--",
                   color="0.4", lw=1, label="Pareto front")
@@ -269,7 +273,8 @@ def main() -> int:
         else:
             rows += [r for r in previous if r["case"].split()[0] == name]
     OUT.mkdir(parents=True, exist_ok=True)
-    meta = {"command": COMMAND, "date": time.strftime("%Y-%m-%d"),
+    meta = {"command": COMMAND, "written_by": " ".join([COMMAND, *sys.argv[1:]]),
+            "date": time.strftime("%Y-%m-%d"),
             "machine": platform.platform(), "python": platform.python_version(),
             **env.provenance(),
             "paper_reference": "openfoam " + " x ".join(f"{v:g}" for v in PAPER_OPENFOAM[-1])

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -268,19 +269,36 @@ def _judge(feature: str, label: str, config: str | None, items: list[tuple[str, 
                    f"{100 * budget:g} % budget)", worst)
 
 
-def check_propagation(model: str, config: str | None, f: SceneFeatures,
-                      budget: float) -> list[Finding]:
-    e = f.steepness
-    return [_judge("propagation", f"incident H/d = {e:.3f}", config,
-                   [("crest height after 12 d", "propagation_height", e)], budget)]
+@dataclass(frozen=True)
+class Context:
+    """What every feature check sees: the model, the measured configuration standing for the
+    scene's grid (None: none), the scene, its features and the error budget."""
+
+    model: str
+    config: str | None
+    scene: Scene
+    features: SceneFeatures
+    budget: float
 
 
-def check_wall(model: str, config: str | None, f: SceneFeatures, budget: float) -> list[Finding]:
+# A feature check: the findings of one feature of the scene for one model ([] where the
+# scene does not have the feature). assess() runs every check in FEATURE_CHECKS.
+FeatureCheck = Callable[[Context], list[Finding]]
+
+
+def check_propagation(c: Context) -> list[Finding]:
+    e = c.features.steepness
+    return [_judge("propagation", f"incident H/d = {e:.3f}", c.config,
+                   [("crest height after 12 d", "propagation_height", e)], c.budget)]
+
+
+def check_wall(c: Context) -> list[Finding]:
+    f = c.features
     if not f.wall:
         return []
     e = f.wall_steepness
-    out = [_judge("wall reflection", f"H/d at the caisson base = {e:.3f}", config,
-                  [("run-up", "wall_runup", e), ("peak force", "wall_force", e)], budget)]
+    out = [_judge("wall reflection", f"H/d at the caisson base = {e:.3f}", c.config,
+                  [("run-up", "wall_runup", e), ("peak force", "wall_force", e)], c.budget)]
     if e > BREAKING_HD:
         out.append(Finding("breaking at the wall", False,
                            f"H/d at the caisson base = {e:.3f} > {BREAKING_HD} (McCowan): the "
@@ -288,10 +306,11 @@ def check_wall(model: str, config: str | None, f: SceneFeatures, budget: float) 
     return out
 
 
-def check_beach(model: str, config: str | None, f: SceneFeatures, budget: float) -> list[Finding]:
+def check_beach(c: Context) -> list[Finding]:
+    f = c.features
     if not f.beach:
         return []
-    if model == "analytic":
+    if c.model == "analytic":
         return [Finding("beach run-up", False, "run-up on a sloping beach is not modelled",
                         capability=True)]
     regime = "breaking" if f.beach_breaking else "non-breaking"
@@ -301,10 +320,11 @@ def check_beach(model: str, config: str | None, f: SceneFeatures, budget: float)
         return [Finding("beach run-up", False, f"{label}: run-up measured on 1:{SYNOLAKIS_COT}"
                         " only (Synolakis 1987)")]
     key = "beach_runup_breaking" if f.beach_breaking else "beach_runup_nonbreaking"
-    return [_judge("beach run-up", label, config, [("run-up", key, f.steepness)], budget)]
+    return [_judge("beach run-up", label, c.config, [("run-up", key, f.steepness)], c.budget)]
 
 
-def check_capabilities(model: str, f: SceneFeatures) -> list[Finding]:
+def check_capabilities(c: Context) -> list[Finding]:
+    model, f = c.model, c.features
     out = []
     if f.two_way and model != "sgn":
         out.append(Finding("two-way coupling", False,
@@ -322,14 +342,21 @@ def check_capabilities(model: str, f: SceneFeatures) -> list[Finding]:
 MIN_FREEBOARD_RATIO = {"analytic": 0.8, "sgn": 0.5}
 
 
-def check_overtopping(model: str, scene: Scene, f: SceneFeatures) -> list[Finding]:
+def check_overtopping(c: Context) -> list[Finding]:
     """What a model cannot carry over the crest (a capability, not a measurement)."""
-    limit = MIN_FREEBOARD_RATIO.get(model)
+    f = c.features
+    limit = MIN_FREEBOARD_RATIO.get(c.model)
     if limit is None or f.freeboard_ratio is None or f.freeboard_ratio >= limit:
         return []
     return [Finding("overtopping", False, f"the wave overtops the caisson (Rc/H = "
                     f"{f.freeboard_ratio:.2f} < {limit}) and overtopping is not resolved",
                     capability=True)]
+
+
+# Every feature a scene is judged on, in the order advise lists them. A new rule (a feature
+# measured or a capability) is one more FeatureCheck here.
+FEATURE_CHECKS: tuple[FeatureCheck, ...] = (
+    check_propagation, check_wall, check_beach, check_capabilities, check_overtopping)
 
 
 @dataclass(frozen=True)
@@ -367,9 +394,8 @@ def assess(model: str, scene: Scene) -> Assessment:
     budget = scene.scenario.fluid.error_budget
     config, note = measured_config(model, scene)
     found = [] if config is not None else [Finding("grid", False, note)]
-    found += [*check_propagation(model, config, f, budget), *check_wall(model, config, f, budget),
-             *check_beach(model, config, f, budget), *check_capabilities(model, f),
-             *check_overtopping(model, scene, f)]
+    ctx = Context(model, config, scene, f, budget)
+    found += [x for check in FEATURE_CHECKS for x in check(ctx)]
     return Assessment(model, config, note, budget, tuple(found))
 
 
@@ -399,14 +425,26 @@ def check_model(model: str, scene: Scene) -> None:
             "run it anyway")
 
 
+def wall_run_up(scene: Scene) -> float | None:
+    """Reduced estimate of the run-up on the caisson face above still water, m (None without
+    a wall): the weakly nonlinear R/d_w = 2e + e^2/2 + 3e^3/4 of a solitary wave on a vertical
+    wall (Su & Mirie 1980) with e = H/d_w at the caisson base, capped at e = 1 (a rough
+    estimate for a soft warning, not a measured figure)."""
+    if scene.wall is None:
+        return None
+    dw = scene.water.still_level - scene.wall.y_base
+    if dw <= 0:
+        return 0.0
+    e = min(scene.wave.height / dw, 1.0)
+    return dw * (2 * e + e**2 / 2 + 0.75 * e**3)
+
+
 def warnings(model: str, scene: Scene) -> list[str]:
     """Soft limits: what the model neglects in this scene (reported, not refused)."""
     out = []
     if scene.wall is not None and model != "openfoam":
         still = scene.water.still_level
-        dw = still - scene.wall.y_base
-        e = min(scene.wave.height / dw, 1.0)
-        run_up = dw * (2 * e + e**2 / 2 + 0.75 * e**3)
+        run_up = wall_run_up(scene)
         rc = scene.wall.y_top - still
         if run_up > rc:
             out.append(f"the wave would run up about {run_up:.1f} m on the wall, above the "
