@@ -533,12 +533,16 @@ def _limit_text(config: str, features: tuple[tuple[str, str], ...], budget: floa
         r = valid_ranges(f, config, budget)
         ranges = r if ranges is None else _intersect(ranges, r)
     xs = sorted(set().union(*(p.keys() for p in pts.values())))
-    span = f"measured {xs[0]:g}-{xs[-1]:g}"
+    span = f"measured {xs[0]:g}-{xs[-1]:g}" if xs[-1] > xs[0] else f"measured at {xs[0]:g}"
+
+    def more(x: float) -> str:  # a beach run-up that reached the beach top: a lower bound
+        return " or more" if (config, x) in set(table.LOWER_BOUND) else ""
+
     if not ranges:
-        worst = max(((abs(e), x, name) for f, name in features for x, e in pts[f].items()
+        worst = max(((abs(e), x, name, e) for f, name in features for x, e in pts[f].items()
                      if x == xs[0]), default=None)
-        return (f"none ({span}; {worst[2]} {100 * worst[0]:+.1f} % at {worst[1]:g})"
-                if worst else f"none ({span})")
+        return (f"none ({span}; {worst[2]} {100 * worst[3]:+.1f} %{more(worst[1])} at "
+                f"{worst[1]:g})" if worst else f"none ({span})")
     text = ", ".join(f"{lo:.3g}-{hi:.3g}" if hi > lo + 5e-4 else f"{lo:.3g}"
                      for lo, hi in ranges)
     # the measured point just past the last range: what ends the envelope
@@ -548,7 +552,7 @@ def _limit_text(config: str, features: tuple[tuple[str, str], ...], budget: floa
         x = beyond[0]
         bad = [(abs(pts[f][x]), name, pts[f][x]) for f, name in features if x in pts[f]]
         _, name, e = max(bad)
-        text += f" ({name} {100 * e:+.1f} % at {x:g})"
+        text += f" ({name} {100 * e:+.1f} %{more(x)} at {x:g})"
     else:
         text += f" (the whole {span})"
     return text

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -18,6 +19,7 @@ import pytest
 
 from services.fluid.models import envelope_table as table
 from services.fluid.models import validity as V
+from services.fluid.models.openfoam.environment import unavailable_reason
 from services.scene import ScenarioError, load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -75,6 +77,25 @@ def test_fresh_run_reproduces_the_committed_error(bench, committed, config, a):
         assert abs(new[key] - old[key]) <= 0.1 * abs(old[key]), (key, new[key], old[key])
 
 
+OPENFOAM_MISSING = unavailable_reason()
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(OPENFOAM_MISSING is not None and not os.environ.get("CI"),
+                    reason=f"OpenFOAM: {OPENFOAM_MISSING}")
+@pytest.mark.parametrize("a", [0.2, 0.4])
+def test_fresh_openfoam_run_reproduces_the_committed_error(bench, committed, a):
+    """The same guard for OpenFOAM on its coarse mesh (blockMesh flume, dx = 0.2 h, dy =
+    0.04 h; about a minute of interFoam each): a change to the OpenFOAM model or its case
+    that moves its measured error fails here until bench/envelopes.py is re-run."""
+    old = next(p for p in committed
+               if p["config"] == "openfoam:coarse" and p["case"] == "wall"
+               and p["a_over_h"] == a)
+    new = bench.wall_point(bench.configs()["openfoam:coarse"], a)
+    for key in ("runup_error", "force_error"):
+        assert abs(new[key] - old[key]) <= 0.1 * abs(old[key]), (key, new[key], old[key])
+
+
 def test_envelope_limits_follow_the_measured_errors():
     """SGN's wall run-up crosses 5 % between the measured a/h where its error crosses it, and
     the limit moves out with a wider budget."""
@@ -118,6 +139,38 @@ def test_sgn_breaking_on_the_laboratory_beach_is_outside_the_budget():
         V.expected_error("beach_runup_breaking", "sgn:default", 0.3))
     assert beach.error > 0.05
     assert V.choose_model(sc) == "openfoam"
+
+
+@pytest.mark.parametrize("hd,breaking", [(0.03, False), (0.04, False), (0.05, True)])
+def test_beach_regime_is_the_laboratory_one_and_sgn_is_refused_in_both(hd, breaking):
+    """The regime of a wave on 1:19.85 is the laboratory's (Synolakis 1987: breaking during
+    run-up from H/d = 0.044), not a model's: SGN's own breaking switch turns on at every H/d
+    measured, in water that deepens smoothly with H/d (model_breaking_depth_over_d in the
+    committed table), so it gives no onset of its own. In either regime SGN's run-up is
+    judged against the laboratory run-up of that regime; from H/d = 0.02 up it is over the
+    5 % budget (the case a new user tried, H/d = 0.04, is 30 % and more above), and auto
+    moves on."""
+    sc = _scene("sloping-beach", f"wave.height_m={hd}")
+    assert V.features(sc).beach_breaking is breaking
+    beach = next(x for x in V.assess("sgn", sc).findings if x.feature == "beach run-up")
+    key = "beach_runup_breaking" if breaking else "beach_runup_nonbreaking"
+    assert beach.error == pytest.approx(V.expected_error(key, "sgn:default", hd))
+    assert not beach.ok and beach.error > 0.05
+    assert V.choose_model(sc) == "openfoam"
+
+
+def test_sgn_breaking_switch_is_recorded_against_the_laboratory_onset(committed):
+    """Every SGN beach point records how deep the water is where SGN's breaking switch turns
+    on before the peak run-up: it is on from H/d = 0.02, below the laboratory onset (0.044,
+    Synolakis 1987), where the laboratory wave does not break during run-up, and the depth
+    grows with H/d without a step at the onset (what the README states)."""
+    pts = sorted((p["H_over_d"], p["model_breaking_depth_over_d"]) for p in committed
+                 if p["config"] == "sgn:default" and p["case"] == "beach")
+    assert len(pts) >= 8
+    below = [dep for hd, dep in pts if 0.02 <= hd <= V.SYNOLAKIS_ONSET]
+    assert len(below) >= 2 and all(dep > 0 for dep in below)
+    depths = [dep for _, dep in pts]
+    assert depths == sorted(depths)
 
 
 def test_error_budget_is_a_scenario_key_with_a_clear_error():

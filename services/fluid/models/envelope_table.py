@@ -11,12 +11,14 @@ laboratory fits; non-breaking H/d <= 0.044, breaking above).
 DATE = "2026-12-15"
 COMMITS = (
     "analytic:default: c115cf4",
+    "openfoam:coarse: 9130f1c",
     "openfoam:coarse: c115cf4",
-    "sgn:coarse: c115cf4",
-    "sgn:default: c115cf4",
-    "sgn:fine: c115cf4",
+    "sgn:coarse: 6e260ca",
+    "sgn:default: 6e260ca",
+    "sgn:fine: 6e260ca",
 )
 OPENFOAM_MESHES = (
+    "openfoam:coarse: blockMesh flume, dx = 0.2 h, dy = 0.04 h (openfoam code 07e2328)",
     "openfoam:coarse: blockMesh flume, dx = 0.2 h, dy = 0.04 h (openfoam code 502b88a)",
 )
 CONFIGS = {
@@ -295,22 +297,23 @@ ERRORS = {
             (0.4, 1.489638),
             (0.5, 1.489458),
         ),
+        "openfoam:coarse": ((0.3, 0.338057),),
     },
 }
 # beach points whose tongue reached the top of the beach: their error is a lower bound
-LOWER_BOUND = ()
+LOWER_BOUND = (("openfoam:coarse", 0.3),)
 COST = {
     "analytic": {"s_per_output_window": 6.478846056565713e-07, "points": 14},
     "sgn": {
-        "s_per_cell_step": 2.336336696860867e-07,
-        "s_per_cell_second": 6.651898002051326e-05,
+        "s_per_cell_step": 2.7744468688127307e-07,
+        "s_per_cell_second": 7.441717293256847e-05,
         "courant_factor": 1.3235389278623053,
         "points": 72,
     },
     "openfoam": {
-        "s_per_cell_step": 3.676740657466453e-06,
-        "s_per_cell_second": 0.000738558603782323,
-        "courant_factor": 1.0261387596095664,
-        "points": 4,
+        "s_per_cell_step": 3.87794673301686e-06,
+        "s_per_cell_second": 0.0007790173658148785,
+        "courant_factor": 1.0261970896689816,
+        "points": 5,
     },
 }
