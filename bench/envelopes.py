@@ -42,7 +42,10 @@ errors validity.py draws the envelopes from, and a cost per cell-step per model 
 
 (the OpenFOAM beach point of the committed table came from
     OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/envelopes.py --only openfoam:coarse
-        --openfoam beach --merge)
+        --openfoam beach --merge
+and its medium wall points from
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/envelopes.py --only openfoam:medium
+        --openfoam wall --at 0.2,0.4 --merge)
 
 --merge keeps the existing JSON's points that are not run this time (OpenFOAM is costly: the
 reduced models can be re-measured alone, and the reverse). The JSON is written after every
@@ -586,6 +589,8 @@ def main() -> int:
                     "default all), e.g. openfoam:coarse")
     ap.add_argument("--openfoam", default="wall,beach",
                     help="OpenFOAM cases to run: wall, beach (comma-separated)")
+    ap.add_argument("--at", default="",
+                    help="only these a/h or H/d (comma-separated), e.g. 0.2,0.4")
     ap.add_argument("--merge", action="store_true",
                     help="keep the existing JSON's points that are not run now")
     ap.add_argument("--json", type=Path, default=RESULTS,
@@ -618,6 +623,9 @@ def main() -> int:
         keys = {_key(p) for p in add}
         old = [p for p in old if _key(p) not in keys] + add
     todo = plan(labels, set(args.openfoam.split(",")))
+    if args.at:
+        at = [float(v) for v in args.at.split(",")]
+        todo = [t for t in todo if any(abs(t[2] - v) < 1e-9 for v in at)]
     state: dict = {}
 
     def save(rows: list[dict]) -> None:
