@@ -17,9 +17,12 @@ RG = 1025.0 * 9.81  # rho g, forces below in rho g h^2 on the 1 m deep wall scen
 
 
 def _wall(e: float, dx: float = 0.05, *extra: str):
+    """The wall scene at a/h = e; these tests check SGN's mechanics, also where its measured
+    error is over the budget (a/h = 0.4), hence fluid.proceed_outside_validity."""
     return load_scene("scenarios/wall-flat.toml",
                       [f"wave.height_m={e}", f"fluid.cell_size_m={dx}", 'fluid.inlet="absorb"',
-                       "wave.crest_x_m=12", "probes.spacing_m=0.05", *extra])
+                       "wave.crest_x_m=12", "probes.spacing_m=0.05",
+                       "fluid.proceed_outside_validity=true", *extra])
 
 
 @pytest.mark.parametrize("e", [0.4, 0.7])

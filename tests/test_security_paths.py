@@ -12,6 +12,8 @@ from services.scene.errors import ScenarioError
 from services.scene.paths import MARKER, fresh_dir, inside, safe_name
 
 SCEN = "scenarios/paper-caisson.toml"
+# SGN on the paper scene for speed: outside its measured envelope, so it must be asked for
+SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 SHORT = ["--set", "coupling.duration_s=0.05", "--no-progress"]
 
 
@@ -92,7 +94,7 @@ def test_meta_name_cannot_climb_out_of_out(tmp_path, monkeypatch, capsys) -> Non
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
-    code = main(["run", str(root / SCEN), "--fluid", "sgn", *SHORT,
+    code = main(["run", str(root / SCEN), *SGN, *SHORT,
                  "--set", 'meta.name="../../.."', "--set", 'output.dir=""'])
     assert code == 0, capsys.readouterr().err
     runs = list(tmp_path.rglob("run.mcap"))

@@ -23,13 +23,15 @@ from orchestrator.readback import read_run, scan
 
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = str(ROOT / "scenarios" / "paper-caisson.toml")
+# SGN on the paper scene for speed: outside its measured envelope, so it must be asked for
+SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 N = 150  # 1.5 s of 0.01 s windows: two chunks
 
 
 @pytest.fixture(scope="module")
 def good(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("good")
-    assert main(["run", SCEN, "--fluid", "sgn", "--no-progress", "--out", str(out / "r"),
+    assert main(["run", SCEN, *SGN, "--no-progress", "--out", str(out / "r"),
                  "--set", f"coupling.duration_s={N / 100}"]) == 0
     return out / "r" / "run.mcap"
 

@@ -26,6 +26,8 @@ from orchestrator.testing import check_run_log
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
 SCEN = str(ROOT / "scenarios" / "paper-caisson.toml")
+# SGN on the paper scene for speed: outside its measured envelope, so it must be asked for
+SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(TESTS)])}
 
 
@@ -40,7 +42,7 @@ def _snapshot(d: Path) -> dict[str, bytes]:
 
 def test_an_existing_run_folder_is_kept_intact(tmp_path, capsys) -> None:
     out = tmp_path / "run"
-    short = ["--fluid", "sgn", "--no-progress", "--set", "coupling.duration_s=0.05"]
+    short = [*SGN, "--no-progress", "--set", "coupling.duration_s=0.05"]
     assert main(["run", SCEN, "--out", str(out), *short]) == 0
     before = _snapshot(out)
     assert set(before) == {"run.mcap", "scenario.toml", "summary.json"}
@@ -103,7 +105,7 @@ def test_two_orchestrators_second_refused_first_bit_for_bit(services, tmp_path, 
     """While run A holds the services, run B is refused before it writes anything; A's poses
     and pressures equal those of the same run made alone, bit for bit."""
     sets, procs = services
-    args = ["run", SCEN, "--fluid", "sgn", "--no-progress", *sets,
+    args = ["run", SCEN, *SGN, "--no-progress", *sets,
             "--set", "coupling.duration_s=1.0"]
     a = cosim(*args, "--out", str(tmp_path / "a"))
     t0 = time.monotonic()
@@ -138,7 +140,7 @@ def test_sigterm_ends_a_run_like_ctrl_c(tmp_path, signame) -> None:
     """What `docker stop`, `timeout` and schedulers send: one line, exit 128 + signal, the
     log finished with every accepted window, the summary written."""
     out = tmp_path / "r"
-    p = cosim("run", SCEN, "--fluid", "sgn", "--no-progress", "--out", str(out))
+    p = cosim("run", SCEN, *SGN, "--no-progress", "--out", str(out))
     _wait_for_windows(out, p)
     time.sleep(1.5)  # some windows
     sig = getattr(signal, signame)
@@ -179,7 +181,7 @@ def test_a_full_disk_ends_the_run_like_ctrl_c(tmp_path) -> None:
         with open(disk / "filler", "wb") as f:  # leave 800 KiB: a few hundred windows
             f.write(b"\0" * (free - 800 * 1024))
         out = disk / "r"
-        p = cosim("run", SCEN, "--fluid", "sgn", "--no-progress", "--out", str(out))
+        p = cosim("run", SCEN, *SGN, "--no-progress", "--out", str(out))
         _, stderr = p.communicate(timeout=600)
         err = stderr.decode().strip()
         assert p.returncode == 1, err

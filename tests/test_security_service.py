@@ -34,6 +34,8 @@ from services.scene import load_scene
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
 SCEN = "scenarios/paper-caisson.toml"
+# SGN on the paper scene for speed: outside its measured envelope, so it must be asked for
+SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(TESTS)])}
 
 
@@ -89,7 +91,7 @@ def dda_service():
 
 @pytest.fixture(scope="module")
 def scene():
-    return load_scene(SCEN)
+    return load_scene(SCEN, ["fluid.proceed_outside_validity=true"])  # SGN, for speed
 
 
 def _nd(dtype: str, shape, data: bytes) -> dict:
@@ -338,7 +340,7 @@ def test_cosim_run_over_curve(tmp_path, capsys) -> None:
     try:
         sets = ['coupling.transport="zmq"', f'coupling.fluid_endpoint="{procs[0][1]}"',
                 f'coupling.dda_endpoint="{procs[1][1]}"', f'coupling.keys_dir="{keys}"']
-        common = ["--fluid", "sgn", "--no-progress", "--set", "coupling.duration_s=0.1"]
+        common = [*SGN, "--no-progress", "--set", "coupling.duration_s=0.1"]
         assert main(["run", SCEN, "--out", str(tmp_path / "z"), *common,
                      *[a for s in sets for a in ("--set", s)]]) == 0
         assert main(["run", SCEN, "--out", str(tmp_path / "i"), *common]) == 0

@@ -22,8 +22,10 @@ from orchestrator.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = str(ROOT / "scenarios" / "paper-caisson.toml")
+# SGN on the paper scene for speed: outside its measured envelope, so it must be asked for
+SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 BASE = tomllib.loads(Path(SCEN).read_text())
-SHORT = ["--fluid", "sgn", "--no-progress", "--set", "coupling.duration_s=0.02"]
+SHORT = [*SGN, "--no-progress", "--set", "coupling.duration_s=0.02"]
 
 
 def run(tmp_path, *sets: str, extra: tuple[str, ...] = ()) -> tuple[int, str, float]:
