@@ -13,6 +13,7 @@ COMMITS = (
     "analytic:default: c115cf4",
     "openfoam:coarse: 9130f1c",
     "openfoam:coarse: c115cf4",
+    "openfoam:medium: 9091d50",
     "sgn:coarse: 6e260ca",
     "sgn:default: 6e260ca",
     "sgn:fine: 6e260ca",
@@ -20,6 +21,7 @@ COMMITS = (
 OPENFOAM_MESHES = (
     "openfoam:coarse: blockMesh flume, dx = 0.2 h, dy = 0.04 h (openfoam code 07e2328)",
     "openfoam:coarse: blockMesh flume, dx = 0.2 h, dy = 0.04 h (openfoam code 502b88a)",
+    "openfoam:medium: blockMesh flume, dx = 0.1 h, dy = 0.02 h (openfoam code 07e2328)",
 )
 CONFIGS = {
     "analytic:default": [],
@@ -81,6 +83,7 @@ ERRORS = {
             (0.5, -0.155932),
         ),
         "openfoam:coarse": ((0.1, 0.0529), (0.2, -0.018412), (0.3, -0.033633), (0.4, -0.06096)),
+        "openfoam:medium": ((0.2, -0.009876), (0.4, -0.028364)),
     },
     "wall_force": {
         "analytic:default": (
@@ -132,6 +135,7 @@ ERRORS = {
             (0.5, -0.049529),
         ),
         "openfoam:coarse": ((0.1, -0.105878), (0.2, -0.012352), (0.3, -0.017595), (0.4, -0.014223)),
+        "openfoam:medium": ((0.2, 0.011811), (0.4, -0.004815)),
     },
     "propagation_height": {
         "analytic:default": (
@@ -199,6 +203,7 @@ ERRORS = {
             (0.7, -0.150974),
         ),
         "openfoam:coarse": ((0.1, 0.041068), (0.2, -0.014461), (0.3, -0.026043), (0.4, -0.044269)),
+        "openfoam:medium": ((0.2, -0.008482), (0.4, -0.023647)),
     },
     "propagation_speed": {
         "analytic:default": (
@@ -266,6 +271,7 @@ ERRORS = {
             (0.7, -0.010902),
         ),
         "openfoam:coarse": ((0.1, -4.4e-05), (0.2, -0.001214), (0.3, 0.005586), (0.4, 0.003359)),
+        "openfoam:medium": ((0.2, 0.001487), (0.4, 0.004087)),
     },
     "beach_runup_nonbreaking": {
         "sgn:coarse": ((0.01, 0.04915), (0.02, 0.162147), (0.03, 0.227382), (0.04, 0.263204)),
@@ -313,7 +319,7 @@ COST = {
     "openfoam": {
         "s_per_cell_step": 3.87794673301686e-06,
         "s_per_cell_second": 0.0007790173658148785,
-        "courant_factor": 1.0261970896689816,
-        "points": 5,
+        "courant_factor": 1.0260804295501509,
+        "points": 7,
     },
 }
