@@ -70,6 +70,10 @@ services:
       - --no-progress
       - --set
       - coupling.duration_s=${COSIM_DURATION_S:-30}
+      # the scenario's SGN on the paper scene, outside its measured envelope (`cosim advise`
+      # says why; auto would pick OpenFOAM): run anyway, for a fast demonstration
+      - --set
+      - fluid.proceed_outside_validity=true
       - --set
       - coupling.transport="zmq"
       - --set

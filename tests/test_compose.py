@@ -387,7 +387,8 @@ def test_the_three_services_run_as_compose_starts_them(world_tmp) -> None:
     assert got.status["status"] == "completed"
     ref_dir = tmp_path / "inproc"
     assert main(["run", str(ROOT / "scenarios/paper-caisson.toml"), "--out", str(ref_dir),
-                 "--no-progress", "--set", f"coupling.duration_s={DURATION}"]) == 0
+                 "--no-progress", "--set", f"coupling.duration_s={DURATION}",
+                 "--set", "fluid.proceed_outside_validity=true"]) == 0
     ref = read_run(ref_dir / "run.mcap")
     assert got.n_windows == ref.n_windows == round(float(DURATION) / 0.01)
     assert np.abs(got.pose - ref.pose).max() <= 1e-12

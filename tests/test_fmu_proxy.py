@@ -23,7 +23,8 @@ from services.scene import load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = str(ROOT / "scenarios/paper-caisson.toml")
-SETS = ["coupling.duration_s=0.1"]
+# SGN on the paper scene for speed: outside its measured envelope, so it must be asked for
+SETS = ["coupling.duration_s=0.1", "fluid.proceed_outside_validity=true"]
 WINDOWS = 10
 
 pytestmark = pytest.mark.skipif(

@@ -28,7 +28,8 @@ from services.scene import load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = str(ROOT / "scenarios/paper-caisson.toml")
-SETS = ["coupling.duration_s=0.05"]
+# SGN on the paper scene for speed: outside its measured envelope, so it must be asked for
+SETS = ["coupling.duration_s=0.05", "fluid.proceed_outside_validity=true"]
 
 
 @pytest.fixture(scope="module")
@@ -171,8 +172,8 @@ def test_fmu_runs_in_a_python_without_this_checkout(fmus, tmp_path) -> None:
 def test_requirements_name_what_the_fmus_import(tmp_path) -> None:
     from orchestrator.cli import main
 
-    assert main(["build-fmus", SCEN, "--out", str(tmp_path), "--requirements", "--set",
-                 SETS[0], "--fluid", "sgn"]) == 0
+    assert main(["build-fmus", SCEN, "--out", str(tmp_path), "--requirements",
+                 *[a for s in SETS for a in ("--set", s)], "--fluid", "sgn"]) == 0
     lines = (tmp_path / "requirements.txt").read_text().splitlines()
     names = {ln.partition("==")[0] for ln in lines}
     assert {"numpy", "scipy", "numba", "pydantic", "msgpack", "shapely"} <= names
