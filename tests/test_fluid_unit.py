@@ -45,18 +45,15 @@ def test_ports_and_outputs(model):
 
 
 def test_model_none_uses_scenario_and_auto_choice(monkeypatch):
-    """`auto` picks the cheapest valid model: analytic for a non-breaking wave on a wall,
-    OpenFOAM for the paper scene (its run-up is three times the crest freeboard and the six
-    armour units behind the wall take their loads from the overtopping water, which the
-    reduced models do not carry), SGN for the same scene without those units (the wave
-    breaks at the wall over the berm: H/d_w = 0.86) and for run-up on a beach, OpenFOAM for a
-    wave plunging on a beach (Grilli et al. 1997)."""
+    """`auto` picks the cheapest model valid by the measured envelopes (validity.py): analytic
+    for a non-breaking wave on a wall, SGN when the wall must move (two-way), OpenFOAM for
+    the paper scene (H/d_w = 0.86 at the wall: beyond every measured wall point), for the
+    non-breaking run-up of sloping-beach.toml (SGN is 16 % above Synolakis's laboratory
+    run-up there) and for a wave breaking on a beach."""
     assert choose_model(_scene("wall-flat")) == "analytic"
     assert choose_model(_scene("paper-caisson")) == "openfoam"
-    bare = _scene("paper-caisson", "armour.count=0", 'gauges.names=["P1", "P2", "P3", "P4", "P5"]',
-                  "gauges.x_over_caisson_height=[2.0, 11.0, 13.0, 14.0, 15.5]")
-    assert choose_model(bare) == "sgn"
-    assert choose_model(_scene("sloping-beach")) == "sgn"
+    assert choose_model(_scene("sloping-beach")) == "openfoam"
+    assert choose_model(_scene("sloping-beach", "wave.height_m=0.01")) == "sgn"
     assert choose_model(_scene("wall-flat", 'coupling.mode="two-way"')) == "sgn"
     plunging = _scene("sloping-beach", "wave.height_m=0.3")
     assert choose_model(plunging) == "openfoam"
@@ -79,6 +76,8 @@ def test_outside_validity_refused_unless_proceed():
     assert err.value.key == "fluid.model" and "breaks at the wall" in str(err.value)
     with pytest.raises(ScenarioError, match="sloping beach"):
         FluidUnit("analytic").setup(_scene("sloping-beach"))
+    with pytest.raises(ScenarioError, match="above the measured range"):
+        FluidUnit("sgn").setup(sc)
     ok = _scene("paper-caisson", "fluid.proceed_outside_validity=true")
     assert FluidUnit("analytic").setup(ok).info["model"] == "analytic"
     # the paper scene overtops the crest onto the armour units and P6: SGN refuses it ...
@@ -90,9 +89,14 @@ def test_outside_validity_refused_unless_proceed():
     # ... and runs it when told to, with the neglect stated in its info
     info = FluidUnit("sgn").setup(ok).info
     assert "overtopping neglected" in info["warnings"]
-    # without units and gauges behind the wall the overtopping loads nothing it reports
+    # without units and gauges behind the wall the overtopping loads nothing the run reports:
+    # no overtopping refusal (the measured envelope still refuses it), the neglect a warning
+    from services.fluid.models.validity import assess
+
     bare = _scene("paper-caisson", "armour.count=0", 'gauges.names=["P1", "P2", "P3", "P4", "P5"]',
-                  "gauges.x_over_caisson_height=[2.0, 11.0, 13.0, 14.0, 15.5]")
+                  "gauges.x_over_caisson_height=[2.0, 11.0, 13.0, 14.0, 15.5]",
+                  "fluid.proceed_outside_validity=true")
+    assert not any("stand behind" in r for r in assess("sgn", bare).reasons)
     assert "overtopping neglected" in FluidUnit("sgn").setup(bare).info["warnings"]
 
 

@@ -15,6 +15,8 @@ from services.scene.paths import MARKER, fresh_dir, inside, safe_name
 # refuses the scene; these tests are not about the fluid)
 SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 SCEN = "scenarios/paper-caisson.toml"
+# SGN on the paper scene for speed: outside its measured envelope, so it must be asked for
+SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 SHORT = ["--set", "coupling.duration_s=0.05", "--no-progress"]
 
 

@@ -26,6 +26,8 @@ from orchestrator.readback import read_run, scan
 SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = str(ROOT / "scenarios" / "paper-caisson.toml")
+# SGN on the paper scene for speed: outside its measured envelope, so it must be asked for
+SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 N = 150  # 1.5 s of 0.01 s windows: two chunks
 
 

@@ -29,6 +29,8 @@ SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
 SCEN = str(ROOT / "scenarios" / "paper-caisson.toml")
+# SGN on the paper scene for speed: outside its measured envelope, so it must be asked for
+SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(TESTS)])}
 
 

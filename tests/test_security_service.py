@@ -37,6 +37,8 @@ SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
 SCEN = "scenarios/paper-caisson.toml"
+# SGN on the paper scene for speed: outside its measured envelope, so it must be asked for
+SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(TESTS)])}
 
 
@@ -92,7 +94,7 @@ def dda_service():
 
 @pytest.fixture(scope="module")
 def scene():
-    return load_scene(SCEN)
+    return load_scene(SCEN, ["fluid.proceed_outside_validity=true"])  # SGN, for speed
 
 
 def _nd(dtype: str, shape, data: bytes) -> dict:

@@ -25,6 +25,8 @@ from orchestrator.cli import main
 SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = str(ROOT / "scenarios" / "paper-caisson.toml")
+# SGN on the paper scene for speed: outside its measured envelope, so it must be asked for
+SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 BASE = tomllib.loads(Path(SCEN).read_text())
 SHORT = [*SGN, "--no-progress", "--set", "coupling.duration_s=0.02"]
 
