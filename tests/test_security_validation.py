@@ -176,3 +176,15 @@ def test_fuzzed_scenarios_through_cosim_run_never_crash_or_hang(tmp_path_factory
         from orchestrator.readback import read_run
 
         assert read_run(d / "out" / "run.mcap").status["status"] == "failed"
+
+
+def test_an_openfoam_mesh_too_fine_is_refused_before_meshing() -> None:
+    """The cut-cell mesh's size is bounded from the scenario alone (services/scene/limits.py,
+    about 2 L top / far^2 + structure width x top / near^2 cells), before any meshing."""
+    from services.scene import load_scene
+    from services.scene.errors import ScenarioError
+
+    with pytest.raises(ScenarioError) as err:
+        load_scene(SCEN, ['fluid.model="openfoam"', "fluid.openfoam_near_cell_m=1e-3"])
+    assert err.value.key == "fluid.openfoam_near_cell_m" and "OpenFOAM cells" in str(err.value)
+    load_scene(SCEN, ['fluid.model="openfoam"', 'fluid.resolution="fine"'])  # within bounds
