@@ -32,7 +32,7 @@ RESULTS = Path(__file__).parent / "results"
 SETTINGS = {  # resolution per model (the analytic model has none but the window)
     "analytic": [],
     "sgn": ["fluid.cell_size_m=0.5"],
-    "openfoam": ["fluid.cell_size_m=1.0", "fluid.openfoam_cell_height_m=0.5"],
+    "openfoam": ['fluid.resolution="coarse"'],  # the cut-cell mesh (0.35 m at the structure)
 }
 
 

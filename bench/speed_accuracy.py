@@ -158,7 +158,9 @@ def paper(reuse_openfoam: bool) -> list[dict]:
                if r["case"] == case and r["model"] == "openfoam"]
     runs = []
     for dx, dy in PAPER_OPENFOAM:
-        ov = [f"fluid.cell_size_m={dx}", f"fluid.openfoam_cell_height_m={dy}"]
+        # the cut-cell mesh: dy at the structure, dx in the far field (the JSON's earlier
+        # rows came from the blockMesh flume's uniform dx x dy cells)
+        ov = [f"fluid.openfoam_near_cell_m={dy}", f"fluid.openfoam_far_cell_m={dx}"]
         prev = [r for r in old if r["overrides"] == ov]
         if prev:
             runs.append(prev[0])
