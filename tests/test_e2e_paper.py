@@ -28,7 +28,8 @@ from orchestrator.transports import inproc
 SCEN = "scenarios/paper-caisson.toml"
 # The paper scene is outside SGN's measured envelope (H/d = 0.86 at the wall, beyond every
 # measured point; auto picks openfoam): these runs use SGN for its speed, knowingly.
-SGN_ANYWAY = ["--set", "fluid.proceed_outside_validity=true"]
+SGN_ANYWAY = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]  # (the
+# scenario's fluid.model is auto, which picks OpenFOAM)
 DURATION = 1.0
 WINDOW_TOPICS = ("/fluid/pressure", "/fluid/eta", "/dda/pose", "/dda/contacts", "/dda/blocks",
                  "/coupling/window")
