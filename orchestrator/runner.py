@@ -20,6 +20,9 @@ from services.scene.errors import ScenarioError
 from services.scene.model import Scene
 
 CONTACT_KEYS = ("points", "blocks", "normal_force", "shear_force", "state")
+# Optional: each contact's bond id and the bonds made (blocks, length, time made, failure time
+# or -1, failure mode 0 intact / 1 tension / 2 shear / 3 lost), from a DDA unit with bonds.
+BOND_KEYS = ("bond", "bond_blocks", "bond_length", "bond_made_t", "bond_failed_t", "bond_mode")
 
 
 @dataclass
@@ -77,6 +80,8 @@ def _contacts(dda: GuardedUnit) -> dict[str, np.ndarray] | None:
         if a.dtype.kind == "f" and not np.isfinite(a.sum()):
             raise SignalError(dda.name, f"contacts.{k}", "NaN or Inf in the contact state")
         out[k] = a
+    if all(k in c for k in BOND_KEYS):
+        out.update({k: np.asarray(c[k]) for k in BOND_KEYS})
     return out
 
 

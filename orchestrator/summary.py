@@ -96,4 +96,25 @@ def summarise(run: RunData) -> dict[str, Any]:
             "dx_m": eq29_sd(fin[:, 0]), "dy_m": eq29_sd(fin[:, 1]),
             "rotation_deg": eq29_sd(np.degrees(fin[:, 2])),
         }
+    bonds = bond_summary(run)
+    if bonds is not None:
+        out["bonds"] = bonds
     return out
+
+
+BOND_MODES = ("intact", "tension", "shear", "lost")
+
+
+def bond_summary(run: RunData) -> dict[str, Any] | None:
+    """Bonded joints (concrete between units) and each failed bond, from the last
+    /dda/contacts message; None when the run has no bonds."""
+    last = run.contacts[-1] if run.contacts else None
+    if not last or "bonds" not in last or not last["bonds"]["blocks"]:
+        return None
+    names = [b["name"] for b in run.scene["blocks"]]
+    b = last["bonds"]
+    joint = [f"{names[i]}/{names[j]}" for i, j in b["blocks"]]
+    failed = [{"joint": joint[k], "t_s": b["failed_t"][k], "mode": BOND_MODES[b["mode"][k]]}
+              for k in range(len(joint)) if b["mode"][k] != 0]
+    return {"bonds": len(joint), "intact": len(joint) - len(failed),
+            "joints": sorted(set(joint)), "failed": sorted(failed, key=lambda f: f["t_s"])}

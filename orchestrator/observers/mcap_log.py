@@ -157,12 +157,21 @@ class McapEncoder:
         self._emit("/dda/pose", t, {"window": k, "t": t, "pose": rec.pose.tolist()})
         c = rec.contacts
         if c is not None:
-            self._emit("/dda/contacts", t, {
+            msg = {
                 "window": k, "t": t, "points": np.asarray(c["points"]).tolist(),
                 "blocks": np.asarray(c["blocks"]).astype(int).tolist(),
                 "normal_force": np.asarray(c["normal_force"]).tolist(),
                 "shear_force": np.asarray(c["shear_force"]).tolist(),
-                "state": np.asarray(c["state"]).astype(int).tolist()})
+                "state": np.asarray(c["state"]).astype(int).tolist()}
+            if "bond" in c:
+                msg["bond"] = np.asarray(c["bond"]).astype(int).tolist()
+                msg["bonds"] = {
+                    "blocks": np.asarray(c["bond_blocks"]).astype(int).tolist(),
+                    "length": np.asarray(c["bond_length"]).tolist(),
+                    "made_t": np.asarray(c["bond_made_t"]).tolist(),
+                    "failed_t": np.asarray(c["bond_failed_t"]).tolist(),
+                    "mode": np.asarray(c["bond_mode"]).astype(int).tolist()}
+            self._emit("/dda/contacts", t, msg)
         if k % self.blocks_every == 0:
             self._emit("/dda/blocks", t, self._blocks_json(t, rec.pose))
         w = rec.wall

@@ -29,6 +29,8 @@ MAX_QUEUE_BYTES = 64 * 1024 * 1024  # beyond this the run waits for the writer
 _WALL = ("fluid", "dda", "save_restore", "orchestrator")
 _CONTACT = (("points", "<f8"), ("blocks", "<i8"), ("normal_force", "<f8"),
             ("shear_force", "<f8"), ("state", "<i8"))
+_BONDS = (("bond_blocks", "<i8"), ("bond_length", "<f8"), ("bond_made_t", "<f8"),
+          ("bond_failed_t", "<f8"), ("bond_mode", "<i8"))
 
 
 def pack_record(rec: WindowRecord) -> tuple:
@@ -38,6 +40,10 @@ def pack_record(rec: WindowRecord) -> tuple:
     if c is not None:
         cb = (int(np.shape(c["points"])[0]),
               *(np.ascontiguousarray(c[k], dtype=dt).tobytes() for k, dt in _CONTACT))
+        if "bond" in c:
+            cb += (np.ascontiguousarray(c["bond"], dtype="<i8").tobytes(),
+                   int(np.shape(c["bond_length"])[0]),
+                   *(np.ascontiguousarray(c[k], dtype=dt).tobytes() for k, dt in _BONDS))
     return (rec.index, rec.t, rec.dt, rec.iterations, rec.residual_pose, rec.residual_pressure,
             rec.converged, rec.pressure_from,
             rec.pressure.astype("<f8").tobytes(), rec.eta.astype("<f8").tobytes(),
@@ -52,7 +58,13 @@ def unpack_record(p: tuple, n_gauges: int, n_blocks: int) -> WindowRecord:
         m = cb[0]
         shapes = ((m, 2), (m, 2), (m,), (m,), (m,))
         contacts = {name: np.frombuffer(b, dtype=dt).reshape(sh)
-                    for (name, dt), b, sh in zip(_CONTACT, cb[1:], shapes, strict=True)}
+                    for (name, dt), b, sh in zip(_CONTACT, cb[1:6], shapes, strict=True)}
+        if len(cb) > 6:
+            nb = cb[7]
+            contacts["bond"] = np.frombuffer(cb[6], dtype="<i8")
+            bshapes = ((nb, 2), (nb,), (nb,), (nb,), (nb,))
+            contacts.update({name: np.frombuffer(b, dtype=dt).reshape(sh) for (name, dt), b, sh
+                             in zip(_BONDS, cb[8:], bshapes, strict=True)})
     return WindowRecord(
         index=k, t=t, dt=dt, pressure=np.frombuffer(pb, "<f8"),
         eta=np.frombuffer(eb, "<f8"), velocity=np.frombuffer(vb, "<f8").reshape(n_gauges, 2),

@@ -64,6 +64,16 @@ CONTACTS = _window("cosim.Contacts", {
     "points": arr(XY), "blocks": arr(arr(INT, 2)), "normal_force": arr(NUM),
     "shear_force": arr(NUM), "state": arr({"enum": [0, 1, 2]}),
 })
+# Optional, from a DDA unit with bonds (concrete between units): each contact's bond id (-1
+# none) and the bonds made.
+CONTACTS["properties"]["bond"] = {**arr(INT), "description": "bond id of each contact, -1: none"}
+CONTACTS["properties"]["bonds"] = obj({
+    "blocks": arr(arr(INT, 2)), "length": {**arr(NUM), "description": "bond length, m"},
+    "made_t": {**arr(NUM), "description": "time the bond was made, s"},
+    "failed_t": {**arr(NUM), "description": "time the bond failed, s; -1 while intact"},
+    "mode": {**arr({"enum": [0, 1, 2, 3]}),
+             "description": "0 intact, 1 tension, 2 shear, 3 lost (out of the contact range)"},
+})
 WINDOW = _window("cosim.CouplingWindow", {
     "t_start": NUM, "dt": NUM, "iterations": INT, "residual_pose": NUM,
     "residual_pressure": NUM, "converged": {"type": "boolean"}, "pressure_from_window": INT,
