@@ -89,7 +89,7 @@ def test_cohesion_and_tension_cutoff(load):
     else:
         assert d[0] > 1e-2
         assert np.all(st == SLIDE)
-    assert not broke.hbond.any()
+    assert np.all(broke.hbond < 0) and np.all(broke.bond_mode > 0)
 
 
 @pytest.mark.parametrize("shape", ["accropod", "tetrapod"])

@@ -112,7 +112,8 @@ def test_unit_ports_and_pose():
     assert np.all(pose[fixed] == 0.0)
     assert np.all(pose[~fixed, 1] < 0.0)  # everything movable settles onto its support
     cs = u.contact_state()
-    assert set(cs) == {"points", "blocks", "normal_force", "shear_force", "state"}
+    assert {"points", "blocks", "normal_force", "shear_force", "state", "bond"} <= set(cs)
+    assert all(isinstance(v, np.ndarray) for v in cs.values())
     assert cs["points"].shape == (cs["state"].size, 2)
     assert len(u.vertices()) == sc.n_blocks
     u.close()

@@ -55,6 +55,23 @@ def contact_vectors(fo_t, fo_l, fo_nx, fo_ny, px, py, bv, be, cen, edge_x, edge_
 
 
 @nb.njit(cache=True)
+def contact_gaps(gn, gs, d0, dm, bv, be, midx):
+    """Normal gap d = d0 + gn . D and shear increment gs . D of every contact after a solve."""
+    m = bv.shape[0]
+    d = d0.copy()
+    dsi = np.zeros(m)
+    for c in range(m):
+        for side in range(2):
+            b = midx[bv[c]] if side == 0 else midx[be[c]]
+            if b < 0:
+                continue
+            for r in range(6):
+                d[c] += gn[c, 6 * side + r] * dm[b, r]
+                dsi[c] += gs[c, 6 * side + r] * dm[b, r]
+    return d, dsi
+
+
+@nb.njit(cache=True)
 def _contact_block(gn, gs, ann, ass, asn, c, a, b):
     """6x6 block (a, b in {0, 1}: vertex side, edge side) of contact c's matrix."""
     out = np.empty((6, 6))
@@ -69,13 +86,15 @@ def _contact_block(gn, gs, ann, ass, asn, c, a, b):
 
 
 @nb.njit(cache=True)
-def contact_rhs(gn, gs, ann, ass, asn, d0, ds0, bv, be, midx, rhs):
-    """Adds -ann d0 gn - (ass ds0 + asn d0) gs to the right-hand side (n_mov, 6)."""
+def contact_rhs(gn, gs, rn, rs, bv, be, midx, rhs):
+    """Adds the contact forces that do not depend on D, -rn gn - rs gs, to the right-hand
+    side (n_mov, 6): rn = P d0 for a closed contact (plus its damper's share), rs = Ks ds0 for
+    a locked one or -sgn mu P d0 for a sliding one."""
     for c in range(bv.shape[0]):
-        if ann[c] == 0.0 and ass[c] == 0.0 and asn[c] == 0.0:
+        fn = rn[c]
+        fs = rs[c]
+        if fn == 0.0 and fs == 0.0:
             continue
-        fs = ass[c] * ds0[c] + asn[c] * d0[c]
-        fn = ann[c] * d0[c]
         for side in range(2):
             blk = midx[bv[c]] if side == 0 else midx[be[c]]
             if blk < 0:

@@ -63,17 +63,17 @@ def mass_matrices(mom: np.ndarray, rho: np.ndarray) -> np.ndarray:
 
 
 @nb.njit(cache=True)
-def block_system(verts, voff, mom, rho, emat, stress, vel, vloads, accel, mov, h):
-    """Diagonal blocks and right-hand side of Eq. 18 for the movable blocks:
-    kd = K + 2M/h^2 (K = S0 E on the strains), rhs = F + 2M/h v with F the body force
-    (rho S0 g), the initial-stress term -S0 sigma0 (Eq. 15) and the point loads T^T f."""
+def block_system(verts, voff, mom, rho, emat, stress, vel, acc, vloads, accel, mov, c2, c1, c0):
+    """Diagonal blocks and right-hand side of the Newmark form of Eq. 16-18 for the movable
+    blocks: kd = K + c2 M (K = S0 E on the strains), rhs = F + M (c1 v + c0 a), F the body
+    force (rho S0 g), the initial-stress term -S0 sigma0 (Eq. 15) and the point loads T^T f.
+    With Newmark's beta: c2 = 1/(beta h^2), c1 = 1/(beta h), c0 = 1/(2 beta) - 1; the paper's
+    Eq. 17-18 (beta1 = 1/2) is c2 = 2/h^2, c1 = 2/h, c0 = 0."""
     nm = mov.shape[0]
     mass = mass_matrices(mom, rho)
     kd = np.empty((nm, 6, 6))
     rhs = np.zeros((nm, 6))
     g = np.empty(6)
-    c2 = 2.0 / (h * h)
-    c1 = 2.0 / h
     for k in range(nm):
         b = mov[k]
         s0 = mom[b, 0]
@@ -96,10 +96,10 @@ def block_system(verts, voff, mom, rho, emat, stress, vel, vloads, accel, mov, h
                 for i in range(6):
                     f[i] += g[i]
         for i in range(6):
-            acc = 0.0
+            acc_i = 0.0
             for j in range(6):
-                acc += mass[b, i, j] * vel[b, j]
-            f[i] += c1 * acc
+                acc_i += mass[b, i, j] * (c1 * vel[b, j] + c0 * acc[b, j])
+            f[i] += acc_i
     return kd, rhs
 
 

@@ -19,10 +19,13 @@ from services.dda.solver import DdaModel, Params, StepFailed
 from services.protocol.unit import POSE, PRESSURE, Port, Ports, UnitError
 from services.scene.model import Scene
 
+GROUND_KINDS = ("seabed", "beach", "mound")
+
 
 def params_from_scene(scene: Scene) -> Params:
-    """Solver parameters from scene.scenario.dda and the joint (Mohr-Coulomb, tension)."""
+    """Solver parameters from scene.scenario.dda and the joint (Mohr-Coulomb, tension, bonds)."""
     s = scene.scenario.dda
+    c = scene.scenario.contact
     j = scene.joint
     return Params(
         penalty=s.penalty_N_per_m, shear_ratio=s.shear_penalty_ratio,
@@ -31,7 +34,33 @@ def params_from_scene(scene: Scene) -> Params:
         max_iterations=s.open_close_max_iterations, range_ratio=s.contact_range_ratio,
         tol_ratio=s.open_close_tolerance_ratio, angle_tol_deg=s.angle_tolerance_deg,
         growth=s.step_growth, velocity_ratio=s.velocity_ratio, plane=s.plane,
+        restitution=s.contact_restitution, bond_distance=c.bond_distance_m,
+        bond_min_length=c.bond_point_length_m,
     )
+
+
+def bondable_pairs(scene: Scene) -> np.ndarray:
+    """(n_blocks, n_blocks) which block pairs a bond may join (contact.bonded_joints):
+    'armour' every armour unit with another unit or the ground (seabed, beach, mound),
+    'all' every pair, or the listed 'blockA/blockB' pairs."""
+    blocks = scene.blocks
+    n = len(blocks)
+    mode = scene.scenario.contact.bonded_joints
+    if mode == "all":
+        out = np.ones((n, n), bool)
+    elif mode == "armour":
+        arm = np.array([b.kind == "armour" for b in blocks])
+        ground = np.array([b.kind in GROUND_KINDS for b in blocks])
+        out = arm[:, None] & (arm | ground)[None, :]
+        out |= out.T
+    else:
+        index = {b.name: i for i, b in enumerate(blocks)}
+        out = np.zeros((n, n), bool)
+        for pair in mode:
+            a, b = (index[x] for x in pair.split("/"))
+            out[a, b] = out[b, a] = True
+    np.fill_diagonal(out, False)
+    return out
 
 
 def model_from_scene(scene: Scene) -> DdaModel:
@@ -42,7 +71,7 @@ def model_from_scene(scene: Scene) -> DdaModel:
         np.array([blk.material.density for blk in b]),
         np.array([blk.material.young_modulus for blk in b]),
         np.array([blk.material.poisson_ratio for blk in b]),
-        params_from_scene(scene), gravity=scene.water.gravity,
+        params_from_scene(scene), gravity=scene.water.gravity, bondable=bondable_pairs(scene),
     )
 
 

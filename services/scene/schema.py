@@ -118,11 +118,31 @@ class MaterialSection(_Section):
 
 
 class ContactSection(_Section):
-    """Joint properties: Mohr-Coulomb friction, cohesion, tension cut-off (section 4.3)."""
+    """Joint properties: Mohr-Coulomb friction, and the bonds (concrete placed between units,
+    section 4.3): cohesion and tension cut-off of the bonded joints."""
 
     friction_coefficient: float = Field(0.6, ge=0, le=10, description="tan(phi)")
-    cohesion_Pa: float = Field(0.0, ge=0)
-    tensile_strength_Pa: float = Field(0.0, ge=0, description="sigma_t <= C cot(phi)")
+    cohesion_Pa: float = Field(0.0, ge=0, description="cohesion C of a bonded joint")
+    tensile_strength_Pa: float = Field(
+        0.0, ge=0, description="tensile strength sigma_t of a bonded joint, <= C cot(phi)"
+    )
+    bonded_joints: Literal["armour", "all"] | list[str] = Field(
+        "armour",
+        description="joints bonded when C or sigma_t > 0: 'armour' (every joint of an armour "
+        "unit with another unit or the mound/seabed), 'all' (every joint, the caisson's too) "
+        "or a list of 'blockA/blockB' names (e.g. 'unit1/mound')",
+    )
+    bond_distance_m: float = Field(
+        0.015, gt=0, le=0.5,
+        description="contacts closer than this at the start (after settling) are bonded; a "
+        "little above the scene's placement clearance (units 5 mm above their support, "
+        "armour.gap_m = 1 cm apart)",
+    )
+    bond_point_length_m: float = Field(
+        0.1, gt=0, le=10.0,
+        description="bond length of a point contact (a tip or corner on a face: the width of "
+        "the concrete placed there); face contacts bond over their overlap",
+    )
 
 
 class GaugesSection(_Section):
@@ -181,6 +201,20 @@ class Scenario(_Section):
         if g.x_over_caisson_height is not None and self.caisson is not None:
             return [r * self.caisson.height_m for r in g.x_over_caisson_height]
         return []
+
+
+def _block_names(sc: Scenario) -> set[str]:
+    """Names of the blocks the scene builder makes from this scenario."""
+    names = {"seabed"}
+    if sc.beach is not None:
+        names.add("beach")
+    if sc.mound is not None:
+        names.add("mound")
+    if sc.caisson is not None:
+        names.add("caisson")
+    if sc.armour is not None:
+        names |= {f"unit{i + 1}" for i in range(sc.armour.count)}
+    return names
 
 
 def check_scenario(sc: Scenario) -> list[ScenarioError]:
@@ -285,6 +319,13 @@ def check_scenario(sc: Scenario) -> list[ScenarioError]:
             )
 
     c = sc.contact
+    if isinstance(c.bonded_joints, list):
+        names = _block_names(sc)
+        for i, pair in enumerate(c.bonded_joints):
+            parts = pair.split("/")
+            if len(parts) != 2 or any(p not in names for p in parts) or parts[0] == parts[1]:
+                err(f"contact.bonded_joints[{i}]",
+                    f"got '{pair}'; expected 'blockA/blockB' with two of {sorted(names)}")
     if c.tensile_strength_Pa > 0:
         phi = math.atan(c.friction_coefficient)
         cap = math.inf if phi == 0 else c.cohesion_Pa / math.tan(phi)

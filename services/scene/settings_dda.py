@@ -42,6 +42,13 @@ class DdaSettings(BaseModel):
     velocity_ratio: float = Field(
         1.0, ge=0, le=1.0, description="Shi's dynamic ratio: 1 fully dynamic, 0 static relaxation"
     )
+    contact_restitution: float | None = Field(
+        None, ge=0, le=1.0,
+        description="normal restitution e of a point impact, the same at any time step: "
+        "impacts are stepped without numerical damping and a normal dashpot takes what e "
+        "says (0: plastic, as Housner's rocking assumes; 1: elastic); unset: Eq. 17 as the "
+        "paper states it, whose numerical damping makes the restitution depend on dt",
+    )
     settle_s: float = Field(
         0.0, ge=0, le=100.0,
         description="static relaxation before the first step, under that step's pressure "
