@@ -162,37 +162,43 @@ def test_cli_settles_paper_scene(capsys):
     assert main(["dda", "scenarios/paper-caisson.toml", "--duration", "-1"]) == 2
 
 
-def test_block_sparse_solver_matches_direct():
-    """The block-sparse BiCGSTAB path (large N) and the dense LU solve the same Eq. 20 system
-    as a sparse LU, to 1e-9 relative, with friction (non-symmetric) terms present."""
-    import services.dda.assembly as asm
-    from services.dda.testing import model
+@pytest.mark.parametrize("sliding", [0, 3])
+def test_solver_paths_match_a_sparse_lu(sliding):
+    """Every linear solver of the kernel solves Eq. 20 of a 30-brick wall (with and without
+    the non-symmetric friction terms of sliding contacts) as scipy's sparse LU does, to 1e-9
+    relative: the direct block-profile LU of small models, BiCGSTAB under the profile LU of
+    this matrix and of an earlier one (a stale preconditioner, as reused from step to
+    step), and the block-Jacobi BiCGSTAB of large models."""
+    from services.dda import kernel
+    from services.dda.assembly import assemble_bsr, solve_direct
+    from services.dda.profile_lu import bicgstab_lu, lu_factor
+    from services.dda.testing import linear_system, model
 
     bricks = [box(c + 0.5 * (r % 2), 0.5 * r, c + 1 + 0.5 * (r % 2), 0.5 * (r + 1))
               for r in range(5) for c in range(6)]
     m = model([box(-2, -1, 9, 0), *bricks], [True] + [False] * 30, friction=0.4, dt_max=1e-3)
-    seen = []
-    orig = asm.solve
-
-    def spy(*args, **kw):
-        seen.append(args)
-        return orig(*args, **kw)
-
-    asm.solve = spy
-    try:
-        m.advance(0.05)
-    finally:
-        asm.solve = orig
-    assert 6 * 30 > asm.DENSE_LIMIT
-    # a system with sliding (non-symmetric) contacts if the settling produced one
-    with_friction = [a for a in seen if np.any(a[5] != 0.0)]
-    args = with_friction[-1] if with_friction else seen[-1]
-    ref = asm.solve_direct(*args)
-    it = asm._iterative(*args, x0=None)
-    dense = np.linalg.solve(asm.assemble_dense(*args[:-1]), args[-1].reshape(-1))
+    m.advance(0.05)
+    args = linear_system(m, 1e-3, sliding)
+    ref = solve_direct(*args)
     scale = np.abs(ref).max()
-    assert np.abs(it - ref).max() <= 1e-9 * scale
-    assert np.abs(dense.reshape(-1, 6) - ref).max() <= 1e-9 * scale
+    x0 = np.zeros_like(ref)
+    no_fac = (np.zeros(0, np.int64),) * 4 + (np.zeros((0, 6, 6)),) * 3 + (np.zeros(1),)
+    for dense_limit, n_direct in ((10**6, 10**6), (0, 10**6), (0, 0)):
+        pi = np.zeros(kernel.N_PI, np.int64)
+        pi[kernel.I_DENSE_LIMIT] = dense_limit
+        pi[kernel.I_N_DIRECT] = n_direct
+        pi[kernel.I_MAXKRYLOV] = kernel.MAX_KRYLOV
+        stats = np.zeros(len(kernel.STAT_NAMES), np.int64)
+        x, _fac, _ok = kernel._solve(*args, x0, pi, stats, no_fac, False)
+        assert np.abs(x - ref).max() <= 1e-9 * scale, (dense_limit, n_direct)
+    # a factorisation of a different matrix (a longer step, a third of the contacts sliding)
+    old = linear_system(m, 2e-3, 3 if not sliding else 0)
+    fac = lu_factor(*assemble_bsr(*old[:-1])[:3], 30)
+    data, indices, indptr, _diag = assemble_bsr(*args[:-1])
+    x, its, ok = bicgstab_lu(data, indices, indptr, fac, np.ascontiguousarray(args[-1]), x0,
+                             1e-11, 200)
+    assert ok and its < 30
+    assert np.abs(x - ref).max() <= 1e-9 * scale
 
 
 def test_settle_then_paper_scene_stays_put():

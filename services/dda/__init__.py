@@ -20,3 +20,30 @@ the settling. A bonded joint holds tension up to sigma_t l and shear up to C l +
 (N negative in tension); once broken it has friction only. Unbonded joints never have
 cohesion.
 """
+
+import hashlib
+from pathlib import Path
+
+
+def _drop_stale_numba_cache() -> None:
+    """numba's cache (cache=True) is checked against each function's own source file only:
+    a kernel in one module that calls a jitted function of another keeps its old machine
+    code when only the callee changed. So the cache files of this package are dropped
+    whenever any of its sources differs from the ones they were compiled from (a hash kept
+    beside them)."""
+    here = Path(__file__).resolve().parent
+    digest = hashlib.sha1(b"".join(p.read_bytes() for p in sorted(here.glob("*.py"))))
+    cache = here / "__pycache__"
+    stamp = cache / "numba-sources.sha1"
+    try:
+        if stamp.is_file() and stamp.read_text() == digest.hexdigest():
+            return
+        for f in cache.glob("*.nb[ic]"):
+            f.unlink(missing_ok=True)
+        cache.mkdir(exist_ok=True)
+        stamp.write_text(digest.hexdigest())
+    except OSError:  # a read-only install: numba falls back as it does
+        pass
+
+
+_drop_stale_numba_cache()

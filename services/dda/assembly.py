@@ -1,4 +1,5 @@
-"""Global DDA system of Eq. 19-20, assembled from 6x6 submatrices (block sparse).
+"""Global DDA system of Eq. 19-20, assembled from 6x6 submatrices (block sparse); the
+solvers are in profile_lu, the policy choosing one in kernel.
 
 Diagonal blocks: elastic stiffness plus the inertia term 2M/dt^2 of Eq. 18. Contacts add,
 for a vertex P of block i against an edge of block j (Eq. 21 with the penalty P):
@@ -14,9 +15,6 @@ import numba as nb
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
-
-DENSE_LIMIT = 96  # unknowns up to which a dense LU beats the sparse solver
-ITER_RTOL = 1e-9  # relative residual of the iterative solve (D to about 1e-9)
 
 
 @nb.njit(cache=True)
@@ -101,29 +99,6 @@ def contact_rhs(gn, gs, rn, rs, bv, be, midx, rhs):
                 continue
             for r in range(6):
                 rhs[blk, r] -= fn * gn[c, 6 * side + r] + fs * gs[c, 6 * side + r]
-
-
-@nb.njit(cache=True)
-def assemble_dense(kd, gn, gs, ann, ass, asn, bv, be, midx):
-    nm = kd.shape[0]
-    a = np.zeros((6 * nm, 6 * nm))
-    for b in range(nm):
-        a[6 * b:6 * b + 6, 6 * b:6 * b + 6] = kd[b]
-    for c in range(bv.shape[0]):
-        if ann[c] == 0.0 and ass[c] == 0.0 and asn[c] == 0.0:
-            continue
-        ids = (midx[bv[c]], midx[be[c]])
-        for s1 in range(2):
-            i = ids[s1]
-            if i < 0:
-                continue
-            for s2 in range(2):
-                j = ids[s2]
-                if j < 0:
-                    continue
-                a[6 * i:6 * i + 6, 6 * j:6 * j + 6] += _contact_block(gn, gs, ann, ass, asn,
-                                                                      c, s1, s2)
-    return a
 
 
 @nb.njit(cache=True)
@@ -318,136 +293,6 @@ def _inv6(a, out):
                     for j in range(6):
                         m[r, j] -= f * m[c, j]
                         out[r, j] -= f * out[c, j]
-
-
-@nb.njit(cache=True)
-def _block_inverses(data, diag):
-    nm = diag.shape[0]
-    inv = np.empty((nm, 6, 6))
-    for r in range(nm):
-        _inv6(data[diag[r]], inv[r])
-    return inv
-
-
-@nb.njit(cache=True)
-def _block_apply(inv, v, out):
-    for r in range(inv.shape[0]):
-        for a in range(6):
-            acc = 0.0
-            for b in range(6):
-                acc += inv[r, a, b] * v[r, b]
-            out[r, a] = acc
-
-
-@nb.njit(cache=True)
-def bicgstab_bsr(data, indices, indptr, diag, b, x0, rtol, maxiter):
-    """BiCGSTAB (van der Vorst 1992) on a BSR matrix with a block-Jacobi preconditioner.
-    Returns (x, converged)."""
-    inv = _block_inverses(data, diag)
-    x = x0.copy()
-    r = np.empty_like(b)
-    _bsr_mv(data, indices, indptr, x, r)
-    r = b - r
-    bnorm = np.sqrt(np.sum(b * b))
-    if bnorm == 0.0:
-        return np.zeros_like(b), True
-    if np.sqrt(np.sum(r * r)) <= rtol * bnorm:
-        return x, True
-    rhat = r.copy()
-    p = np.zeros_like(b)
-    v = np.zeros_like(b)
-    ph = np.empty_like(b)
-    sh = np.empty_like(b)
-    t = np.empty_like(b)
-    rho = 1.0
-    alpha = 1.0
-    omega = 1.0
-    for _it in range(maxiter):
-        rho_new = np.sum(rhat * r)
-        if rho_new == 0.0 or omega == 0.0:
-            return x, False
-        beta = (rho_new / rho) * (alpha / omega)
-        p = r + beta * (p - omega * v)
-        _block_apply(inv, p, ph)
-        _bsr_mv(data, indices, indptr, ph, v)
-        alpha = rho_new / np.sum(rhat * v)
-        s = r - alpha * v
-        if np.sqrt(np.sum(s * s)) <= rtol * bnorm:
-            return x + alpha * ph, True
-        _block_apply(inv, s, sh)
-        _bsr_mv(data, indices, indptr, sh, t)
-        tt = np.sum(t * t)
-        omega = np.sum(t * s) / tt if tt > 0.0 else 0.0
-        x = x + alpha * ph + omega * sh
-        r = s - omega * t
-        if np.sqrt(np.sum(r * r)) <= rtol * bnorm:
-            return x, True
-        rho = rho_new
-    return x, False
-
-
-@nb.njit(cache=True)
-def pcg_bsr(data, indices, indptr, diag, b, x0, rtol, maxiter):
-    """Conjugate gradients with the block-Jacobi preconditioner, for the symmetric positive
-    definite system (no sliding contact). Returns (x, converged)."""
-    inv = _block_inverses(data, diag)
-    x = x0.copy()
-    ax = np.empty_like(b)
-    _bsr_mv(data, indices, indptr, x, ax)
-    r = b - ax
-    bnorm = np.sqrt(np.sum(b * b))
-    if bnorm == 0.0:
-        return np.zeros_like(b), True
-    z = np.empty_like(b)
-    _block_apply(inv, r, z)
-    p = z.copy()
-    rz = np.sum(r * z)
-    q = np.empty_like(b)
-    for _it in range(maxiter):
-        if np.sqrt(np.sum(r * r)) <= rtol * bnorm:
-            return x, True
-        _bsr_mv(data, indices, indptr, p, q)
-        pq = np.sum(p * q)
-        if pq <= 0.0:
-            return x, False
-        alpha = rz / pq
-        x += alpha * p
-        r -= alpha * q
-        _block_apply(inv, r, z)
-        rz_new = np.sum(r * z)
-        p = z + (rz_new / rz) * p
-        rz = rz_new
-    return x, np.sqrt(np.sum(r * r)) <= rtol * bnorm
-
-
-def _iterative(kd, gn, gs, ann, ass, asn, bv, be, midx, rhs, x0):
-    """CG (symmetric case) or BiCGSTAB (with sliding friction) on the BSR matrix with a
-    block-Jacobi (6x6 inverse) preconditioner; the inertia term 2M/dt^2 makes Eq. 18
-    strongly block-diagonal, so it converges in a few tens of iterations. Falls back to a
-    sparse LU when it does not."""
-    nm = kd.shape[0]
-    data, indices, indptr, diag = assemble_bsr(kd, gn, gs, ann, ass, asn, bv, be, midx)
-    x0 = np.zeros((nm, 6)) if x0 is None else np.ascontiguousarray(x0)
-    b = np.ascontiguousarray(rhs)
-    if np.any(asn != 0.0):  # sliding friction makes the system non-symmetric
-        x, ok = bicgstab_bsr(data, indices, indptr, diag, b, x0, ITER_RTOL, 500)
-    else:
-        x, ok = pcg_bsr(data, indices, indptr, diag, b, x0, ITER_RTOL, 1000)
-    if not ok:
-        a = sp.bsr_matrix((data, indices, indptr), shape=(6 * nm, 6 * nm)).tocsc()
-        x = spsolve(a, rhs.reshape(-1), permc_spec="MMD_AT_PLUS_A").reshape(nm, 6)
-    return x
-
-
-def solve(kd, gn, gs, ann, ass, asn, bv, be, midx, rhs, x0=None) -> np.ndarray:
-    """Assemble Eq. 20 and solve for the step displacements D (n_mov, 6)."""
-    nm = kd.shape[0]
-    if nm == 0:
-        return np.zeros((0, 6))
-    if 6 * nm <= DENSE_LIMIT:
-        a = assemble_dense(kd, gn, gs, ann, ass, asn, bv, be, midx)
-        return np.linalg.solve(a, rhs.reshape(-1)).reshape(nm, 6)
-    return _iterative(kd, gn, gs, ann, ass, asn, bv, be, midx, rhs, x0)
 
 
 def solve_direct(kd, gn, gs, ann, ass, asn, bv, be, midx, rhs) -> np.ndarray:

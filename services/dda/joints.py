@@ -12,9 +12,16 @@ frame (normal from the lower to the higher block index), which is the same numbe
 role; onto a turned edge they are projected.
 
 Open-close rules (Shi 1992, ch. 4) for a contact without a bond: open -> locked when the
-vertex penetrates by more than eps; closed -> open when the gap opens (no tension);
+vertex penetrates by more than eps; closed -> open when the gap opens by more than eps / 10
+(the hysteresis keeps a contact that carries nothing from flipping open and closed within
+a step; the tension it allows, P eps / 10, is negligible);
 locked -> sliding when the shear spring force exceeds mu N; sliding -> locked when the
-spring-slider stretch falls below mu N / Ks (the slip would reverse).
+spring-slider stretch falls below mu N / Ks by more than eps / 10 (the slip reverses; as
+ntdda's shear tolerance) and the contact can hold that much (mu N > Ks eps / 10), so that a
+contact that carries nothing does not flip between locked and sliding every step.
+As in Shi's code and ntdda, the open-close iteration of a step has converged when no
+contact opens or closes; a change between locked and sliding found then is carried into
+the next step (unless Params.reiterate_shear asks for another solve).
 
 Bonds model concrete placed between units (the paper's section 4.3, after Kaidi et al.
 2012): a bonded contact is a locked spring pair whose normal spring is at rest at the gap
@@ -37,6 +44,9 @@ OPEN, SLIDE, LOCK = 0, 1, 2
 # Bond failure modes, as logged.
 INTACT, TENSION, SHEAR, LOST = 0, 1, 2, 3
 BOND_MODES = ("intact", "tension", "shear", "lost")
+# A closed contact opens past this fraction of the closing tolerance eps (ntdda's ratio of
+# its "opencriteria" to its "openclose").
+OPEN_FRACTION = 0.1
 # Largest angle between the normals of two contacts that may be the same one (cos 60 deg).
 MATCH_COS = 0.5
 
@@ -141,11 +151,13 @@ def take_history(src, exact, npair, fo_t, fo_l, hstate, hsgn, htref, hstretch, h
 def judge_contacts(state, sgn, bond, d, dsi, ds0, kn, ks, mu, eps):
     """One open-close judgement of the unbonded contacts (rules in the module docstring);
     bonded ones stay locked (their failure is judged by bond_failures). Returns
-    (state, sgn, n_changed)."""
+    (state, sgn, n_open_close, n_shear): the judged states and how many contacts opened or
+    closed, and how many changed between locked and sliding (or their slip direction)."""
     m = state.shape[0]
     new = state.copy()
     nsgn = sgn.copy()
-    changed = 0
+    n_oc = 0
+    n_sh = 0
     for c in range(m):
         st = state[c]
         if bond[c] >= 0:
@@ -153,20 +165,24 @@ def judge_contacts(state, sgn, bond, d, dsi, ds0, kn, ks, mu, eps):
         elif st == OPEN:
             if d[c] < -eps:
                 new[c] = LOCK
-        elif d[c] > 0.0:
+        elif d[c] > OPEN_FRACTION * eps:
             new[c] = OPEN
         else:
-            cap = mu * (-kn * d[c])
+            cap = mu * max(-kn * d[c], 0.0)
             tot = ds0[c] + dsi[c]
             if st == LOCK:
                 if abs(ks * tot) > cap:
                     new[c] = SLIDE
                     nsgn[c] = 1 if tot > 0.0 else -1
-            elif sgn[c] * ks * tot < cap:
-                new[c] = LOCK
-        if new[c] != st or nsgn[c] != sgn[c]:
-            changed += 1
-    return new, nsgn, changed
+            else:
+                hold = ks * OPEN_FRACTION * eps
+                if cap > hold and sgn[c] * ks * tot < cap - hold:
+                    new[c] = LOCK
+        if (new[c] == OPEN) != (st == OPEN):
+            n_oc += 1
+        elif new[c] != st or nsgn[c] != sgn[c]:
+            n_sh += 1
+    return new, nsgn, n_oc, n_sh
 
 
 @nb.njit(cache=True)

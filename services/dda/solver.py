@@ -1,4 +1,5 @@
-"""The DDA time stepper (Shi 1992; paper Eq. 16-21): open-close iteration and step control.
+"""The DDA model (Shi 1992; paper Eq. 16-21): its state, bonding, outputs and save/restore;
+the stepping itself is compiled whole in `kernel` (one call advances a coupling window).
 
 One sub-step of size h from the current geometry:
 1. contacts within the range are found at the start (contact.detect) and take over the
@@ -39,39 +40,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from services.dda import assembly
-from services.dda.blocks import (
-    block_system,
-    elastic_matrix,
-    move_vertices,
-    vertex_displacements,
-)
-from services.dda.contact import (
-    C_BE,
-    C_BV,
-    C_D0,
-    C_EDG,
-    C_ELL,
-    C_L,
-    C_NX,
-    C_NY,
-    C_PX,
-    C_PY,
-    C_T,
-    C_VTX,
-    detect,
-)
+from services.dda import kernel
+from services.dda.blocks import elastic_matrix
+from services.dda.contact import C_BE, C_BV, C_D0, C_ELL, C_L, C_NX, C_NY, C_PX, C_PY, C_T
 from services.dda.geometry import all_moments, convex_vertices
 from services.dda.joints import (
     INTACT,
     LOCK,
-    LOST,
     OPEN,
     SLIDE,
-    bond_failures,
     damping_ratio,
-    effective_mass,
-    judge_contacts,
     match_history,
     pair_frames,
     take_history,
@@ -79,19 +57,10 @@ from services.dda.joints import (
 
 __all__ = ["LOCK", "OPEN", "SLIDE", "DdaModel", "Params", "StepFailed"]
 
-# Successive cuts of one sub-step for an open-close iteration that does not settle; past
-# them the last iterate is taken (and counted in stats["nonconverged"]).
-MAX_OPEN_CLOSE_CUTS = 4
-# Newmark (beta, gamma): Shi's Eq. 17 and the average acceleration rule for impacts.
-SHI = (0.5, 1.0)
-TRAPEZOIDAL = (0.25, 0.5)
-# Largest omega h of an impact step (about 16 steps a half period; the period comes out
-# longer by (omega h)^2 / 12 = 0.3%), and the slowest approach that is an impact, m/s.
-IMPACT_OMEGA_H = 0.05
-IMPACT_SPEED_MIN = 1e-3
-# A step is ended at an expected contact closing or opening unless that is closer than this
-# fraction of the impact step (then the next step takes it).
-IMPACT_EVENT_MIN = 0.05
+# Blocks above which the iterative solver with the block-Jacobi preconditioner is used
+# rather than BiCGSTAB under a cached profile LU (kernel._solve); set from
+# bench/dda_vs_ntdda.py (the profile LU's fill grows about as N^1.5 on a brick wall).
+N_DIRECT = 1200
 
 
 @dataclass
@@ -114,15 +83,24 @@ class Params:
     velocity_ratio: float = 1.0
     plane: str = "strain"
     restitution: float | None = None  # normal restitution of a point impact; None: Eq. 17
+    reiterate_shear: bool = False  # solve again when a contact changes locked <-> sliding
+    lock_initial: bool = True  # contacts closed at t = 0 start locked (else open, as ntdda)
     bond_distance: float = 0.015  # m: contacts closer than this are bonded
     bond_min_length: float = 0.1  # m: bond length of a point contact (tip or corner on a face)
+    n_direct: int = N_DIRECT
 
 
-def _empty_history() -> dict[str, np.ndarray]:
-    return {"hkey": np.zeros(0, np.int64), "hpair": np.zeros(0, np.int64),
-            "hpt": np.zeros((0, 2)), "hnp": np.zeros((0, 2)), "hstate": np.zeros(0, np.int8),
-            "hsgn": np.zeros(0, np.int8), "htref": np.zeros(0), "hstretch": np.zeros(0),
-            "hbond": np.zeros(0, np.int64), "hgap": np.zeros(0), "himp": np.zeros(0)}
+_HIST = ("hkey", "hpair", "hpt", "hnp", "hstate", "hsgn", "htref", "hstretch", "hbond",
+         "hgap", "himp")
+_HIST_DTYPES = (np.int64, np.int64, np.float64, np.float64, np.int8, np.int8, np.float64,
+                np.float64, np.int64, np.float64, np.float64)
+_LAST = ("fo", "io", "state", "sgn", "gap", "dsi", "ds0", "bond", "bond_gap")
+
+
+def _no_factors():
+    z = np.zeros(0, np.int64)
+    f = np.zeros((0, 6, 6))
+    return (z, z, z, z, f, f, f, np.zeros(1))
 
 
 class StepFailed(RuntimeError):
@@ -144,13 +122,12 @@ class DdaModel:
         self.cvx = np.concatenate([convex_vertices(np.asarray(v, float)) for v in polygons])
         self.fixed = np.asarray(fixed, bool).copy()
         self.rho = np.asarray(density, float).copy()
-        self.emat = np.array([elastic_matrix(e, nu, params.plane)
-                              for e, nu in zip(young, poisson, strict=True)])
-        self.mov = np.flatnonzero(~self.fixed)
+        self.emat = np.ascontiguousarray([elastic_matrix(e, nu, params.plane)
+                                          for e, nu in zip(young, poisson, strict=True)])
+        self.mov = np.flatnonzero(~self.fixed).astype(np.int64)
         self.midx = np.full(self.nb, -1, np.int64)
         self.midx[self.mov] = np.arange(self.mov.size)
         self.vblock = np.repeat(np.arange(self.nb), nvs)
-        self.vmov = ~self.fixed[self.vblock]
         mom = all_moments(self.verts, self.voff)
         self.cen0 = mom[:, 1:3].copy()
         sizes = np.array([np.ptp(v, axis=0).max() for v in polygons])
@@ -167,7 +144,13 @@ class DdaModel:
                          else np.asarray(bondable, bool).copy())
         self.body_accel = np.array([0.0, -gravity])
         self.vertex_loads = np.zeros_like(self.verts)
-        self.load_fn = None  # callable(verts) -> (n_vertices, 2) extra vertex forces
+        # Probe loads (Eq. 22-23): global vertex indices of each probe's edge, its position
+        # along the edge and tributary length (set_probes), and its pressure.
+        self.probe_i0 = np.zeros(0, np.int64)
+        self.probe_i1 = np.zeros(0, np.int64)
+        self.probe_t = np.zeros(0)
+        self.probe_length = np.zeros(0)
+        self.pressure = np.zeros(0)
         self.settling = False
         # State.
         self.t = 0.0
@@ -180,8 +163,6 @@ class DdaModel:
         self.acc = np.zeros((self.nb, 6))
         self.acc[self.mov, 0:2] = self.body_accel
         self.stress = np.zeros((self.nb, 3))
-        for k, v in _empty_history().items():
-            setattr(self, k, v)
         # Bond registry: one row per bond made (joints module docstring).
         self.bond_pending = self.strength
         self.bond_blocks = np.zeros((0, 2), np.int64)
@@ -191,49 +172,52 @@ class DdaModel:
         self.bond_made_t = np.zeros(0)
         self.bond_failed_t = np.zeros(0)  # -1 while intact
         self.bond_mode = np.zeros(0, np.int8)  # joints.BOND_MODES
-        self.stats = {"substeps": 0, "cuts": 0, "iterations": 0, "nonconverged": 0,
-                      "state_changes": 0, "bonds_broken": 0, "transfers": 0, "impact_steps": 0}
+        self._stats = np.zeros(len(kernel.STAT_NAMES), np.int64)
         self.last: dict[str, np.ndarray] = {}
+        self._fac = _no_factors()
+        self._fac_ok = False
         self._init_contacts()
+
+    @property
+    def stats(self) -> dict[str, int]:
+        """Counters since the start: sub-steps, cuts, open-close iterations, ..."""
+        return dict(zip(kernel.STAT_NAMES, self._stats.tolist(), strict=True))
+
+    def set_probes(self, i0: np.ndarray, i1: np.ndarray, t: np.ndarray,
+                   length: np.ndarray) -> None:
+        """Probe points for Eq. 22-23: edge end vertices (global), position, tributary length."""
+        self.probe_i0 = np.ascontiguousarray(i0, np.int64)
+        self.probe_i1 = np.ascontiguousarray(i1, np.int64)
+        self.probe_t = np.ascontiguousarray(t, float)
+        self.probe_length = np.ascontiguousarray(length, float)
+        self.pressure = np.zeros(self.probe_t.size)
 
     # ---------------------------------------------------------------- contacts
     def _detect(self):
-        fo, io = detect(self.verts, self.voff, self.cvx, self.fixed, self.rng, self.sin_tol)
-        key = io[:, C_VTX] * self.verts.shape[0] + io[:, C_EDG]
-        pair, npair = pair_frames(io[:, C_BV], io[:, C_BE], fo[:, C_NX], fo[:, C_NY], self.nb)
+        fo, io, key = kernel.detect(self.verts, self.voff, self.cvx, self.fixed, self.rng,
+                                    self.sin_tol)
+        pair, npair = pair_frames(io[:, C_BV].copy(), io[:, C_BE].copy(), fo[:, C_NX].copy(),
+                                  fo[:, C_NY].copy(), self.nb)
         return fo, io, key, pair, npair
 
-    def _init_contacts(self) -> None:
-        """Contacts closed at the start (within the open-close tolerance) are locked."""
-        fo, _io, key, pair, npair = self._detect()
-        closed = fo[:, C_D0] <= self.eps
-        n = int(closed.sum())
-        self.hkey = key[closed]
-        self.hpair = pair[closed]
-        self.hpt = fo[closed][:, [C_PX, C_PY]].copy()
-        self.hnp = npair[closed].copy()
-        self.hstate = np.full(n, LOCK, np.int8)
-        self.htref = fo[closed, C_T].copy()
-        self.hstretch = np.zeros(n)
-        self.hsgn = np.zeros(n, np.int8)
-        self.hbond = np.full(n, -1, np.int64)
-        self.hgap = np.zeros(n)
-        self.himp = np.full(n, -1.0)
+    def _hist(self) -> tuple:
+        return tuple(np.ascontiguousarray(getattr(self, k), dtype=dt)
+                     for k, dt in zip(_HIST, _HIST_DTYPES, strict=True))
 
-    def _history(self, fo, io, key, pair, npair):
-        """State, slip sign, shear stretch, bond and bond gap of each contact from the last
-        sub-step, and the bonds whose contact has no successor (left the search range)."""
-        src, exact, used = match_history(key, pair, fo[:, [C_PX, C_PY]], npair, self.hkey,
-                                         self.hpair, self.hpt, self.hnp,
-                                         self.rng + self.p.max_disp_ratio * self.size)
-        state, sgn, ds0, bond, gap = take_history(
-            src, exact, npair, fo[:, C_T], fo[:, C_L], self.hstate, self.hsgn, self.htref,
-            self.hstretch, self.hnp, self.hbond, self.hgap)
-        self.stats["transfers"] += int(np.count_nonzero((src >= 0) & ~exact))
-        lost = self.hbond[~used]
-        imp = np.full(src.size, -1.0)
-        imp[src >= 0] = self.himp[src[src >= 0]]
-        return state, ds0, sgn, bond, gap, imp, lost[lost >= 0]
+    def _set_hist(self, hist) -> None:
+        for k, v in zip(_HIST, hist, strict=True):
+            setattr(self, k, v)
+
+    def _init_contacts(self) -> None:
+        """Contacts closed at the start (within the open-close tolerance) are locked, unless
+        Params.lock_initial is off (then every contact starts open)."""
+        fo, _io, key, pair, npair = self._detect()
+        closed = (fo[:, C_D0] <= self.eps) & self.p.lock_initial
+        n = int(closed.sum())
+        self._set_hist((key[closed], pair[closed], fo[closed][:, [C_PX, C_PY]],
+                        npair[closed], np.full(n, LOCK, np.int8), np.zeros(n, np.int8),
+                        fo[closed, C_T], np.zeros(n), np.full(n, -1, np.int64), np.zeros(n),
+                        np.full(n, -1.0)))
 
     def make_bonds(self) -> int:
         """Bond every contact closer than bond_distance between blocks that may bond
@@ -243,24 +227,29 @@ class DdaModel:
         p = self.p
         self.bond_pending = False
         fo, io, key, pair, npair = self._detect()
-        state, ds0, sgn, bond, gap, imp, _lost = self._history(fo, io, key, pair, npair)
+        pts = np.ascontiguousarray(fo[:, [C_PX, C_PY]])
+        src, exact, _used = match_history(key, pair, pts, npair, self.hkey, self.hpair,
+                                          self.hpt, self.hnp,
+                                          self.rng + p.max_disp_ratio * self.size)
+        state, sgn, ds0, bond, gap = take_history(
+            src, exact, npair, fo[:, C_T].copy(), fo[:, C_L].copy(), self.hstate, self.hsgn,
+            self.htref, self.hstretch, self.hnp, self.hbond, self.hgap)
+        imp = np.full(src.size, -1.0)
+        imp[src >= 0] = self.himp[src[src >= 0]]
         bv, be = io[:, C_BV], io[:, C_BE]
         d0 = fo[:, C_D0]
-        new = (d0 < p.bond_distance) & self.bondable[bv, be] & (bond < 0)
-        idx = np.flatnonzero(new)
+        idx = np.flatnonzero((d0 < p.bond_distance) & self.bondable[bv, be] & (bond < 0))
         nb0 = self.bond_failed_t.size
-        ids = np.arange(nb0, nb0 + idx.size)
-        bond[idx] = ids
+        bond[idx] = np.arange(nb0, nb0 + idx.size)
         gap[idx] = np.maximum(d0[idx], 0.0)
         # a sliding contact is locked by the bond with the stretch that carries its force
-        was_slide = state[idx] == SLIDE
+        sl = idx[state[idx] == SLIDE]
         ks = p.penalty * p.shear_ratio
-        ds0[idx[was_slide]] = (sgn[idx[was_slide]] * p.friction
-                               * np.maximum(-p.penalty * d0[idx[was_slide]], 0.0) / ks)
+        ds0[sl] = sgn[sl] * p.friction * np.maximum(-p.penalty * d0[sl], 0.0) / ks
         state[idx] = LOCK
         lohi = np.column_stack([np.minimum(bv, be), np.maximum(bv, be)])
         self.bond_blocks = np.vstack([self.bond_blocks, lohi[idx]])
-        self.bond_point = np.vstack([self.bond_point, fo[idx][:, [C_PX, C_PY]]])
+        self.bond_point = np.vstack([self.bond_point, pts[idx]])
         self.bond_length = np.concatenate([self.bond_length,
                                            np.maximum(fo[idx, C_ELL], p.bond_min_length)])
         self.bond_gap = np.concatenate([self.bond_gap, gap[idx]])
@@ -268,254 +257,73 @@ class DdaModel:
         self.bond_failed_t = np.concatenate([self.bond_failed_t, np.full(idx.size, -1.0)])
         self.bond_mode = np.concatenate([self.bond_mode, np.full(idx.size, INTACT, np.int8)])
         keep = state > OPEN
-        self._store_history(fo, io, key, pair, npair, keep, state, sgn, ds0,
-                            np.zeros(key.size), bond, gap, imp, fo[:, [C_PX, C_PY]])
+        # shear reference on the edge such that (t - tref) L is the stretch ds0
+        tref = fo[:, C_T] - ds0 / fo[:, C_L]
+        self._set_hist((key[keep], pair[keep], pts[keep], npair[keep], state[keep],
+                        sgn[keep], tref[keep], ds0[keep], bond[keep], gap[keep], imp[keep]))
         return int(idx.size)
 
-    def _store_history(self, fo, io, key, pair, npair, keep, state, sgn, stretch, dsi, bond,
-                       gap, imp, points) -> None:
-        # Shear reference (edge parameter) such that (t - tref) L is the stretch at the start
-        # of the next step, the vertex having moved by dsi along the edge.
-        length = fo[:, C_L]
-        self.hkey = key[keep]
-        self.hpair = pair[keep]
-        self.hpt = np.ascontiguousarray(points[keep])
-        self.hnp = np.ascontiguousarray(npair[keep])
-        self.hstate = state[keep].astype(np.int8)
-        self.hsgn = sgn[keep].astype(np.int8)
-        self.htref = (fo[:, C_T] + (dsi - stretch) / length)[keep]
-        self.hstretch = stretch[keep]
-        self.hbond = bond[keep]
-        self.hgap = gap[keep]
-        self.himp = imp[keep]
-
-    # ---------------------------------------------------------------- one sub-step
-    @staticmethod
-    def _newmark(h: float, scheme: tuple[float, float]) -> tuple[float, float, float]:
-        """c2, c1, c0 of a = c2 D - c1 v - c0 a_n (Newmark beta)."""
-        beta = scheme[0]
-        return 1.0 / (beta * h * h), 1.0 / (beta * h), 0.5 / beta - 1.0
-
-    def _block_terms(self, h: float, scheme, mom):
-        vl = self.vertex_loads
-        if self.load_fn is not None:
-            vl = vl + self.load_fn(self.verts)
-        c2, c1, c0 = self._newmark(h, scheme)
-        return block_system(self.verts, self.voff, mom, self.rho, self.emat, self.stress,
-                            self.vel, self.acc, vl, self.body_accel, self.mov, c2, c1, c0)
-
-    def _normal_speed(self, gn, io, v):
-        """Rate of the normal gap of every contact for block velocities v (nb, 6)."""
-        bv, be = io[:, C_BV], io[:, C_BE]
-        return (np.einsum("ck,ck->c", gn[:, :6], v[bv])
-                + np.einsum("ck,ck->c", gn[:, 6:], v[be]))
-
-    def _damper(self, h, scheme, gn, io, coef):
-        """Per contact: the dashpot's coefficient on D (c gamma / (beta h)) and the part of
-        its force that does not depend on D (c g_n . v_const), with v_{n+1} = a1 D + v_const
-        by Newmark; zero without damping."""
-        m = io.shape[0]
-        if coef is None or m == 0:
-            return np.zeros(m), np.zeros(m)
-        beta, gamma = scheme
-        _c2, c1, c0 = self._newmark(h, scheme)
-        vconst = (self.vel + h * (1 - gamma) * self.acc
-                  - gamma * h * (c1 * self.vel + c0 * self.acc))
-        vconst[self.fixed] = 0.0
-        return coef * gamma / (beta * h), coef * self._normal_speed(gn, io, vconst)
-
-    def _attempt(self, h, kd, rhs0, fo, io, gn, gs, damp, state0, ds0, sgn0, bond0, gap0):
-        """Open-close iteration at step size h, then the bonds on its solution.
-        Returns (ok, D, state, sgn, bond, gap, broke, d, dsi)."""
+    # ---------------------------------------------------------------- driving
+    def _params(self) -> tuple[np.ndarray, np.ndarray]:
         p = self.p
-        kn = p.penalty
-        ks = p.penalty * p.shear_ratio
-        mu = p.friction
-        d0 = fo[:, C_D0]
-        bv, be = io[:, C_BV], io[:, C_BE]
-        state, sgn, bond, gap = state0.copy(), sgn0.copy(), bond0.copy(), gap0.copy()
-        broke = np.zeros(state.size, np.int8)
-        dn, rn_damp = damp
-        nm = self.mov.size
-        dm = np.zeros((nm, 6))
-        d, dsi = d0.copy(), np.zeros(state.size)
-        for _it in range(p.max_iterations):
-            self.stats["iterations"] += 1
-            closed = state > OPEN
-            ann = np.where(closed, kn + dn, 0.0)
-            ass = np.where(state == LOCK, ks, 0.0)
-            asn = np.where(state == SLIDE, -sgn * mu * kn, 0.0)
-            rn = np.where(closed, kn * (d0 - gap) + rn_damp, 0.0)
-            rs = ass * ds0 + asn * d0
-            rhs = rhs0.copy()
-            assembly.contact_rhs(gn, gs, rn, rs, bv, be, self.midx, rhs)
-            guess = dm if _it else h * self.vel[self.mov]
-            dm = assembly.solve(kd, gn, gs, ann, ass, asn, bv, be, self.midx, rhs, x0=guess)
-            d, dsi = assembly.contact_gaps(gn, gs, d0, dm, bv, be, self.midx)
-            new, nsgn, changed = judge_contacts(state, sgn, bond, d, dsi, ds0, kn, ks, mu,
-                                                self.eps)
-            if changed == 0:
-                nbroke = (bond_failures(state, sgn, bond, gap, d, dsi, ds0, self.bond_length,
-                                        kn, ks, mu, p.cohesion, p.tensile, broke)
-                          if bond.size and bond.max() >= 0 else 0)
-                if nbroke == 0:
-                    return True, dm, state, sgn, bond, gap, broke, d, dsi
-                self.stats["state_changes"] += nbroke
-                continue
-            self.stats["state_changes"] += int(changed)
-            state, sgn = new, nsgn
-        return False, dm, state, sgn, bond, gap, broke, d, dsi
+        pf = np.zeros(kernel.N_PF)
+        pf[kernel.F_KN] = p.penalty
+        pf[kernel.F_KS] = p.penalty * p.shear_ratio
+        pf[kernel.F_MU] = p.friction
+        pf[kernel.F_COH] = p.cohesion
+        pf[kernel.F_TEN] = p.tensile
+        pf[kernel.F_DT_MAX] = p.dt_max
+        pf[kernel.F_DT_MIN] = p.dt_min
+        pf[kernel.F_ALLOWED] = p.max_disp_ratio * self.size
+        pf[kernel.F_EPS] = self.eps
+        pf[kernel.F_RNG] = self.rng
+        pf[kernel.F_SIN_TOL] = self.sin_tol
+        pf[kernel.F_GROWTH] = p.growth
+        pf[kernel.F_VRATIO] = 0.0 if self.settling else p.velocity_ratio
+        pf[kernel.F_ZETA] = self.zeta
+        pf[kernel.F_MATCH_TOL] = self.rng + p.max_disp_ratio * self.size
+        pi = np.zeros(kernel.N_PI, np.int64)
+        pi[kernel.I_MAXIT] = p.max_iterations
+        pi[kernel.I_IMPACTS] = int(self.impacts)
+        pi[kernel.I_REITERATE] = int(p.reiterate_shear)
+        pi[kernel.I_SETTLING] = int(self.settling)
+        pi[kernel.I_DENSE_LIMIT] = kernel.DENSE_LIMIT
+        pi[kernel.I_N_DIRECT] = p.n_direct
+        pi[kernel.I_MAXKRYLOV] = kernel.MAX_KRYLOV
+        return pf, pi
 
-    def _impact_setup(self, h, fo, io, gn, mom, state0, imp0):
-        """With a restitution set: the contacts' dashpot coefficients, their normal speeds and
-        impact speeds, whether this step is an impact step (a contact in an impact, or an
-        open one that closes within h faster than its impact speed) and the step limit."""
-        p = self.p
-        mc = effective_mass(gn, io[:, C_BV], io[:, C_BE], self.midx, mom, self.rho)
-        omega = np.sqrt(p.penalty / np.maximum(mc, 1e-300))
-        vn = self._normal_speed(gn, io, self.vel)
-        vimp = np.maximum(float(np.hypot(*self.body_accel)) / omega, IMPACT_SPEED_MIN)
-        d0 = fo[:, C_D0]
-        in_impact = (imp0 >= 0.0) & (state0 > OPEN)
-        closing = (state0 == OPEN) & (d0 + vn * h < 0.0) & (-vn > vimp)
-        hot = in_impact | closing
-        if not hot.any():
-            return 2.0 * self.zeta * np.sqrt(p.penalty * mc), vn, vimp, omega, False, math.inf
-        h_lim = float(IMPACT_OMEGA_H / omega[hot].max())
-        # End the step where a contact of the impact is expected to close or open (the gap
-        # at zero, to first order), so that no step carries a spring for part of its length.
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t_close = np.where(closing & (d0 > 0.0), d0 / -vn, np.inf)
-            t_open = np.where(in_impact & (d0 < 0.0) & (vn > 0.0), -d0 / vn, np.inf)
-        t_ev = min(float(t_close.min()), float(t_open.min()))
-        if IMPACT_EVENT_MIN * h_lim < t_ev < h_lim:
-            h_lim = t_ev
-        return 2.0 * self.zeta * np.sqrt(p.penalty * mc), vn, vimp, omega, True, h_lim
+    def _last_tuple(self):
+        if self.last:
+            return tuple(self.last[k] for k in _LAST)
+        m = 0
+        return (np.zeros((m, 8)), np.zeros((m, 5), np.int64), np.zeros(m, np.int8),
+                np.zeros(m, np.int8), np.zeros(m), np.zeros(m), np.zeros(m),
+                np.zeros(m, np.int64), np.zeros(m))
 
-    def substep(self, h: float) -> float:
-        """Advance by at most h (less if the step is cut); returns the step size taken."""
-        p = self.p
+    def advance(self, duration: float) -> None:
+        """Advance exactly by `duration` with as many sub-steps as needed (one kernel call)."""
         if self.bond_pending and not self.settling:
             self.make_bonds()
-        fo, io, key, pair, npair = self._detect()
-        state0, ds0, sgn0, bond0, gap0, imp0, lost = self._history(fo, io, key, pair, npair)
-        edge_xy = self.verts[io[:, C_EDG]]
-        mom = all_moments(self.verts, self.voff)
-        cen = np.ascontiguousarray(mom[:, 1:3])
-        gn, gs = assembly.contact_vectors(
-            fo[:, C_T], fo[:, C_L], fo[:, C_NX], fo[:, C_NY], fo[:, C_PX], fo[:, C_PY],
-            io[:, C_BV], io[:, C_BE], cen, edge_xy[:, 0].copy(), edge_xy[:, 1].copy())
-        scheme, coef, imp_info = SHI, None, None
-        if self.impacts and not self.settling and io.shape[0]:
-            coef, vn, vimp, omega, hot, h_lim = self._impact_setup(h, fo, io, gn, mom, state0,
-                                                                   imp0)
-            if hot:
-                scheme = TRAPEZOIDAL
-                if h > h_lim:
-                    h = max(h_lim, p.dt_min)
-                    self.h = h
-            imp_info = (vn, vimp, omega)
-        oc_cuts = 0
-        while True:
-            kd, rhs0 = self._block_terms(h, scheme, mom)
-            damp = self._damper(h, scheme, gn, io, coef)
-            ok, dm, state, sgn, bond, gap, broke, d, dsi = self._attempt(
-                h, kd, rhs0, fo, io, gn, gs, damp, state0, ds0, sgn0, bond0, gap0)
-            dfull = np.zeros((self.nb, 6))
-            dfull[self.mov] = dm
-            umax = vertex_displacements(self.verts, self.voff, mom, dfull, self.mov)
-            allowed = p.max_disp_ratio * self.size
-            if ok and umax <= allowed:
-                break
-            if not ok and umax <= allowed and oc_cuts >= MAX_OPEN_CLOSE_CUTS:
-                self.stats["nonconverged"] += 1
-                break
-            if h <= p.dt_min * (1 + 1e-9):
-                if not ok:
-                    self.stats["nonconverged"] += 1
-                    break
-                raise StepFailed(
-                    f"displacement {umax:.3g} m in a step of {h:.3g} s exceeds "
-                    f"{allowed:.3g} m at the smallest time step")
-            self.stats["cuts"] += 1
-            if not ok:
-                oc_cuts += 1
-                h_new = h / 3.0
-            else:
-                h_new = h * max(0.1, min(0.5, 0.9 * allowed / umax))
-            h = max(h_new, p.dt_min)
-            self.h = h
-        imp = self._impact_flags(imp_info, state0, state, imp0)
-        self._accept(h, scheme, mom, dfull, dm, fo, io, key, pair, npair, state, sgn, bond,
-                     gap, imp, broke, bond0, lost, d, dsi, ds0)
-        return h
-
-    def _impact_flags(self, info, state0, state, imp0):
-        """Impact start time of each contact after the step (-1: none): kept while closed
-        and younger than two of the contact's periods; set when it closed faster than its
-        impact speed."""
-        if info is None:
-            return np.full(state.size, -1.0)
-        vn, vimp, omega = info
-        closed = state > OPEN
-        young = (imp0 >= 0.0) & (self.t - imp0 < 4.0 * math.pi / omega)
-        new = (state0 == OPEN) & closed & (-vn > vimp)
-        return np.where(closed & young, imp0, np.where(new, self.t, -1.0))
-
-    def _accept(self, h, scheme, mom, dfull, dm, fo, io, key, pair, npair, state, sgn, bond,
-                gap, imp, broke, bond0, lost, d, dsi, ds0) -> None:
-        p = self.p
-        mv = self.mov
-        gamma = scheme[1]
-        c2, c1, c0 = self._newmark(h, scheme)
-        v, a = self.vel[mv], self.acc[mv]
-        a_new = c2 * dm - c1 * v - c0 * a
-        v_new = v + h * ((1.0 - gamma) * a + gamma * a_new)
-        self.vel[mv] = p.velocity_ratio * v_new
-        self.acc[mv] = p.velocity_ratio * a_new
-        move_vertices(self.verts, self.voff, mom, dfull, mv)
-        self.cen[mv] += dm[:, 0:2]
-        self.rot[mv] += dm[:, 2]
-        self.stress[mv] += np.einsum("bij,bj->bi", self.emat[mv], dm[:, 3:6])
-        # Contact history for the next sub-step: the locked spring's stretch, or for a
-        # sliding contact the stretch that carries mu N.
-        keep = state > OPEN
-        ks = p.penalty * p.shear_ratio
-        slide_force = sgn * p.friction * np.maximum(-p.penalty * d, 0.0)
-        stretch = np.where(state == SLIDE, slide_force / ks, ds0 + dsi)
-        self._store_history(fo, io, key, pair, npair, keep, state, sgn, stretch, dsi, bond,
-                            gap, imp, self.verts[io[:, C_VTX]])
-        t_end = self.t + h
-        if lost.size:
-            self.bond_failed_t[lost] = self.t
-            self.bond_mode[lost] = LOST
-        hit = np.flatnonzero(broke)
-        if hit.size:
-            ids = bond0[hit]
-            self.bond_failed_t[ids] = t_end
-            self.bond_mode[ids] = broke[hit]
-            self.stats["bonds_broken"] += int(ids.size)
-        self.last = {"fo": fo, "io": io, "state": state, "sgn": sgn, "gap": d, "dsi": dsi,
-                     "ds0": ds0, "bond": bond, "bond_gap": gap}
-        self.t = t_end
-        self.stats["substeps"] += 1
-        if scheme is TRAPEZOIDAL:
-            self.stats["impact_steps"] += 1
-
-    # ---------------------------------------------------------------- driving
-    def advance(self, duration: float) -> None:
-        """Advance exactly by `duration` with as many sub-steps as needed."""
-        t_end = self.t + duration
-        remaining = duration
-        while remaining > 1e-12 * max(duration, 1e-300):
-            hh = min(self.h, remaining)
-            if remaining - hh < 1e-6 * hh:
-                hh = remaining
-            taken = self.substep(hh)
-            remaining -= taken
-            if taken == hh and hh == self.h:
-                self.h = min(self.p.dt_max, self.h * self.p.growth)
-        self.t = t_end
+        pf, pi = self._params()
+        tt = np.array([self.t, self.h])
+        pressure = (np.ascontiguousarray(self.pressure, float)
+                    if self.pressure.size and np.any(self.pressure) else np.zeros(0))
+        status, umax, allowed, h, hist, last, fac, fac_ok = kernel.advance(
+            float(duration), self.verts, self.voff, self.cvx, self.fixed, self.rho, self.emat,
+            self.mov, self.midx, self.cen, self.rot, self.vel, self.acc, self.stress,
+            self._hist(), self.bond_length, self.bond_failed_t, self.bond_mode,
+            np.ascontiguousarray(self.vertex_loads, float), self.probe_i0, self.probe_i1,
+            self.probe_t, self.probe_length, pressure,
+            np.ascontiguousarray(self.body_accel, float), tt, pf, pi, self._stats,
+            self._last_tuple(), self._fac, self._fac_ok)
+        self._set_hist(hist)
+        self.last = dict(zip(_LAST, last, strict=True))
+        self._fac, self._fac_ok = fac, fac_ok
+        self.t, self.h = float(tt[0]), float(tt[1])
+        if status != kernel.OK:
+            raise StepFailed(
+                f"displacement {umax:.3g} m in a step of {h:.3g} s exceeds "
+                f"{allowed:.3g} m at the smallest time step")
 
     def settle(self, duration: float, dt: float) -> None:
         """Static relaxation (Shi's dynamic ratio 0: velocities and accelerations dropped
@@ -524,15 +332,15 @@ class DdaModel:
         are made after it, at the first dynamic sub-step."""
         if duration <= 0:
             return
-        saved = (self.p.velocity_ratio, self.p.dt_max, self.h, self.t)
-        self.p.velocity_ratio, self.p.dt_max, self.h = 0.0, dt, dt
+        saved = (self.p.dt_max, self.h, self.t)
+        self.p.dt_max, self.h = dt, dt
         self.settling = True
         try:
             self.advance(duration)
         finally:
-            self.p.velocity_ratio, self.p.dt_max = saved[0], saved[1]
+            self.p.dt_max = saved[0]
             self.settling = False
-        self.h, self.t = saved[2], saved[3]
+        self.h, self.t = saved[1], saved[2]
         self.vel[:] = 0.0
         self.acc[:] = 0.0
 
@@ -580,16 +388,21 @@ class DdaModel:
             return np.zeros((0, 2), np.int64)
         return np.unique(self.bond_blocks, axis=0)
 
-    _STATE = ("t", "h", "verts", "cen", "rot", "vel", "acc", "stress", "hkey", "hpair", "hpt",
-              "hnp", "hstate", "htref", "hstretch", "hsgn", "hbond", "hgap", "himp", "body_accel",
-              "vertex_loads", "bond_pending", "bond_blocks", "bond_point", "bond_length",
-              "bond_gap", "bond_made_t", "bond_failed_t", "bond_mode", "stats", "last")
+    # The state save() carries: arrays, scalars and a dict of arrays. The cached LU factors
+    # are not state: they are dropped at save and restore, so that a restored run solves
+    # exactly as the saved one went on to.
+    _STATE = ("t", "h", "verts", "cen", "rot", "vel", "acc", "stress", *_HIST, "body_accel",
+              "vertex_loads", "pressure", "bond_pending", "bond_blocks", "bond_point",
+              "bond_length", "bond_gap", "bond_made_t", "bond_failed_t", "bond_mode",
+              "_stats", "last")
 
     def save(self) -> bytes:
+        self._fac_ok = False
         state = {k: getattr(self, k) for k in self._STATE}
         return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
 
     def restore(self, blob: bytes) -> None:
+        self._fac_ok = False
         state = pickle.loads(blob)
         for k in self._STATE:
             v = state[k]

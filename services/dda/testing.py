@@ -7,6 +7,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from services.dda import kernel
+from services.dda.assembly import contact_rhs, contact_vectors
+from services.dda.blocks import block_system
+from services.dda.contact import C_BE, C_BV, C_D0, C_EDG, C_L, C_NX, C_NY, C_PX, C_PY, C_T
+from services.dda.geometry import all_moments
 from services.dda.solver import DdaModel, Params
 from services.scene.builder import build_probes
 from services.scene.geometry import ccw, centroid, signed_area
@@ -60,3 +65,31 @@ def scene(polygons: Sequence[np.ndarray], fixed: Sequence[bool], *, kinds=None,
         probes=build_probes(blocks, probe_spacing), gauges=Gauges((), np.zeros(0)),
         bed=np.array([[0.0, 0.0], [100.0, 0.0]]), porous=None, wall=None,
     )
+
+
+def linear_system(m: DdaModel, h: float, sliding_every: int = 0):
+    """Eq. 20 (Shi's Newmark form of Eq. 18 plus the contact springs) on the model's current
+    geometry at step h, every contact within range closed and locked, every
+    `sliding_every`-th one sliding instead (0: none): the arguments of kernel._solve,
+    (kd, gn, gs, ann, ass, asn, bv, be, midx, rhs)."""
+    fo, io, _key = kernel.detect(m.verts, m.voff, m.cvx, m.fixed, m.rng, m.sin_tol)
+    mom = all_moments(m.verts, m.voff)
+    edge = m.verts[io[:, C_EDG]]
+    bv, be = io[:, C_BV].copy(), io[:, C_BE].copy()
+    gn, gs = contact_vectors(fo[:, C_T].copy(), fo[:, C_L].copy(), fo[:, C_NX].copy(),
+                             fo[:, C_NY].copy(), fo[:, C_PX].copy(), fo[:, C_PY].copy(), bv,
+                             be, np.ascontiguousarray(mom[:, 1:3]), edge[:, 0].copy(),
+                             edge[:, 1].copy())
+    kd, rhs = block_system(m.verts, m.voff, mom, m.rho, m.emat, m.stress, m.vel, m.acc,
+                           m.vertex_loads, m.body_accel, m.mov, 2 / h**2, 2 / h, 0.0)
+    n = bv.size
+    kn, ks = m.p.penalty, m.p.penalty * m.p.shear_ratio
+    slide = np.zeros(n, bool)
+    if sliding_every:
+        slide[::sliding_every] = True
+    ann = np.full(n, kn)
+    ass = np.where(slide, 0.0, ks)
+    asn = np.where(slide, -m.p.friction * kn, 0.0)
+    d0 = fo[:, C_D0].copy()
+    contact_rhs(gn, gs, kn * d0, asn * d0, bv, be, m.midx, rhs)
+    return kd, gn, gs, ann, ass, asn, bv, be, m.midx, rhs

@@ -89,6 +89,7 @@ class DdaUnit:
         self.scene = scene
         self.model = model_from_scene(scene)
         self.load = ProbeLoad(scene.probes, self.model.voff)
+        self.model.set_probes(self.load.i0, self.load.i1, self.load.t, self.load.length)
         self.pressure = np.zeros(scene.probes.count)
         # Static relaxation, if asked for, runs at the first step under its pressure.
         self.settle_pending = scene.scenario.dda.settle_s > 0
@@ -116,11 +117,7 @@ class DdaUnit:
                 raise UnitError("dda", f"pressure has {np.count_nonzero(~np.isfinite(p))} "
                                 "non-finite values")
             self.pressure = p.copy()
-        load, pressure = self.load, self.pressure
-        if pressure.size and np.any(pressure):
-            m.load_fn = lambda verts: load.vertex_forces(verts, pressure)
-        else:
-            m.load_fn = None
+        m.pressure = self.pressure
         m.t = float(t)
         try:
             if self.settle_pending:
