@@ -203,7 +203,7 @@ def _ntdda_iterations(folder: Path) -> float | None:
     return float(steps[:, 3].mean()) if steps.size else None
 
 
-def our_model(nx: int, ny: int) -> DdaModel:
+def our_model(nx: int, ny: int, reiterate: bool = False) -> DdaModel:
     polys = wall_blocks(nx, ny)
     n = len(polys)
     w0 = w0_of(nx, ny)
@@ -212,7 +212,8 @@ def our_model(nx: int, ny: int) -> DdaModel:
         penalty=PFACTOR * YOUNG, shear_ratio=1.0 / SHEAR_NORM_RATIO,
         friction=math.tan(math.radians(PHI_DEG)), dt_max=DT, dt_min=1e-7,
         max_disp_ratio=MAX_DISP / size, range_ratio=2.5 * MAX_DISP / size, max_iterations=8,
-        tol_ratio=OPENCLOSE * w0 / size, plane="stress", lock_initial=False)
+        tol_ratio=OPENCLOSE * w0 / size, plane="stress", lock_initial=False,
+        reiterate_shear=reiterate)
     return DdaModel(polys, [True] + [False] * (n - 1), np.full(n, DENSITY), np.full(n, YOUNG),
                     np.full(n, NU), params, gravity=G)
 

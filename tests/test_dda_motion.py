@@ -158,3 +158,101 @@ def test_step_control_cuts_and_grows_back():
         m.advance(1e-3)
         lowest = min(lowest, m.verts[m.voff[1]:, 1].min())
     assert -1.2 * pen_max < lowest < 0.0
+
+
+@pytest.mark.parametrize("dt", [1e-3, 1e-4])
+def test_rectangular_force_pulse_sliding_distance(dt):
+    """A block on a level base pushed by a horizontal force P0 = 2 R0 for tau = 0.5 s
+    (R0 = mu m g the Coulomb resistance; the push acts at the joint, no moment) slides
+    s = (P0 - R0) tau^2 P0 / (2 m R0): accelerating at (P0 - R0)/m, then stopping under R0.
+    Within 1e-3 of s. The static-friction spring stretches before the block slips, which
+    adds momentum of about R0 / omega_s (omega_s = sqrt(2 Ks / m)); at a stiff penalty
+    (P = E = 5e10 N/m) it is below 1e-4 of s (at the paper's 2e8, +0.25%)."""
+    mu, tau = 0.5, 0.5
+    m = model([box(-3, -1, 20, 0), box(-0.5, 0, 0.5, 0.5)], [True, False], friction=mu,
+              dt_max=dt, penalty=5e10)
+    mass = 2400 * 0.5
+    r0 = mu * mass * G
+    p0 = 2.0 * r0
+    m.settle(0.5, 0.01)
+    m.advance(0.01)
+    x0 = m.pose()[1, 0]
+    vb = m.voff[1]
+    loads = np.zeros_like(m.verts)
+    loads[vb + 0] = loads[vb + 1] = (p0 / 2, 0.0)
+    m.vertex_loads = loads
+    m.advance(tau)
+    m.vertex_loads = np.zeros_like(m.verts)
+    v = (p0 - r0) * tau / mass
+    m.advance(1.2 * v / (mu * G) + 0.1)
+    s = m.pose()[1, 0] - x0
+    exact = (p0 - r0) * tau**2 * p0 / (2 * mass * r0)
+    assert abs(s / exact - 1.0) < 1e-3, s / exact - 1.0
+    assert abs(m.vel[1, 0]) < 1e-3  # it has stopped
+
+
+def test_too_soft_penalty_fails_clearly(capsys):
+    """A penalty far too soft for the caisson (3e7 N/m: it would sink 61 mm on two corner
+    springs and, below about 6e7 N/m, fall through the mound) stops the run: `cosim dda`
+    exits non-zero naming the caisson and the mound, and a coupled `cosim run` fails the
+    same way; the message says which penalty would do."""
+    from orchestrator.cli import main
+
+    assert main(["dda", "scenarios/paper-caisson.toml", "--duration", "2",
+                 "--set", "dda.penalty_N_per_m=3e7"]) == 1
+    err = capsys.readouterr().err
+    assert "caisson" in err and "mound" in err and "penalty" in err
+    assert "needs at least" in err  # the penalty that would do
+
+
+def test_too_soft_penalty_fails_the_coupled_run(tmp_path, capsys):
+    """`cosim run` with the too-soft penalty exits non-zero with the blocks named."""
+    from orchestrator.cli import main
+
+    code = main(["run", "scenarios/paper-caisson.toml", "--fluid", "sgn", "--out",
+                 str(tmp_path / "run"), "--no-progress", "--set", "coupling.duration_s=1",
+                 "--set", "dda.penalty_N_per_m=3e7"])
+    err = capsys.readouterr().err
+    assert code != 0
+    assert "caisson" in err and "mound" in err
+
+
+def test_penalty_warning_threshold():
+    """The scenario's penalty warning: W / (2 P) over 1 mm for the heaviest movable block
+    warns and names the penalty that keeps it at 1 mm; a stiffer penalty does not warn."""
+    from services.scene import load_scene
+    from services.scene.settings_dda import penalty_warning
+
+    sc = load_scene("scenarios/paper-caisson.toml")
+    c = sc.blocks[sc.block_index("caisson")]
+    need = c.mass * sc.water.gravity / 2e-3
+    warn = penalty_warning(2e8, sc.blocks, sc.water.gravity)
+    assert warn and "caisson" in warn and f"{need:.2g}" in warn
+    assert penalty_warning(1.01 * need, sc.blocks, sc.water.gravity) is None
+
+
+def test_rest_before_the_wave():
+    """With the default settling (dda.settle_s = 1 s of static relaxation at set-up under
+    gravity and still water), the paper scene's caisson is at rest from the first window:
+    over 5 s of still water it moves less than 1e-5 m (without settling it bounces on its
+    contact springs by millimetres, and the units drop their 5 mm)."""
+    from services.dda.loads import hydrostatic_pressure
+    from services.dda.unit import DdaUnit
+    from services.scene import load_scene
+
+    def run(overrides):
+        sc = load_scene("scenarios/paper-caisson.toml", overrides)
+        u = DdaUnit()
+        u.setup(sc)
+        w = sc.water
+        c = sc.block_index("caisson")
+        ys = []
+        for k in range(500):
+            p = hydrostatic_pressure(u.probe_points(), w.still_level, w.density, w.gravity)
+            ys.append(u.step(0.01 * k, 0.01, {"pressure": p})["pose"][c, 1])
+        return np.array(ys)
+
+    settled = run([])
+    assert np.ptp(settled) < 1e-5
+    raw = run(["dda.settle_s=0"])
+    assert np.ptp(raw) > 1e-3

@@ -76,6 +76,9 @@ def run(args: argparse.Namespace) -> int:
                   file=sys.stderr)
         raise
     summary = write_summary(outcome.wall_s)
+    for name, info in summary.get("units", {}).items():
+        if isinstance(info, dict) and info.get("warnings"):
+            print(f"cosim run: warning ({name}): {info['warnings']}", file=sys.stderr)
     st = outcome.status
     if outcome.failure is not None:
         print(f"cosim run: failed: {outcome.failure}", file=sys.stderr)

@@ -20,6 +20,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import math
+    import sys
     import time
 
     import numpy as np
@@ -29,6 +30,7 @@ def run(args: argparse.Namespace) -> int:
     from orchestrator.cli import UserError
     from services.dda.loads import hydrostatic_pressure
     from services.dda.unit import DdaUnit
+    from services.protocol.unit import UnitError
     from services.scene.builder import load_scene
 
     if not args.duration > 0:
@@ -37,7 +39,13 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--window must be positive, got {args.window}")
     scene = load_scene(args.scenario, args.overrides)
     unit = DdaUnit()
-    unit.setup(scene)
+    try:
+        ports = unit.setup(scene)
+    except UnitError as exc:
+        print(f"cosim dda: failed at set-up: {exc}", file=sys.stderr)
+        return 1
+    if ports.info.get("warnings"):
+        print(f"cosim dda: warning: {ports.info['warnings']}", file=sys.stderr)
     w = scene.water
     n = max(1, round(args.duration / args.window))
     dt = args.duration / n
@@ -49,7 +57,12 @@ def run(args: argparse.Namespace) -> int:
             p = hydrostatic_pressure(unit.probe_points(), w.still_level, w.density, w.gravity)
         else:
             p = np.zeros(scene.probes.count)
-        pose = unit.step(t, dt, {"pressure": p})["pose"]
+        try:
+            pose = unit.step(t, dt, {"pressure": p})["pose"]
+        except UnitError as exc:
+            print(f"cosim dda: failed at t = {t:.3f} s: {exc}", file=sys.stderr)
+            unit.close()
+            return 1
         t += dt
     wall = time.perf_counter() - wall
     stats = unit.model.stats if unit.model is not None else {}

@@ -19,9 +19,10 @@ locked -> sliding when the shear spring force exceeds mu N; sliding -> locked wh
 spring-slider stretch falls below mu N / Ks by more than eps / 10 (the slip reverses; as
 ntdda's shear tolerance) and the contact can hold that much (mu N > Ks eps / 10), so that a
 contact that carries nothing does not flip between locked and sliding every step.
-As in Shi's code and ntdda, the open-close iteration of a step has converged when no
-contact opens or closes; a change between locked and sliding found then is carried into
-the next step (unless Params.reiterate_shear asks for another solve).
+The open-close iteration of a step has converged when no contact opens or closes and none
+starts to slide (a sliding one that locks again, or reverses, does so from the next step);
+with Params.reiterate_shear off, a contact that starts to slide also waits for the next
+step, as in Shi's code and ntdda.
 
 Bonds model concrete placed between units (the paper's section 4.3, after Kaidi et al.
 2012): a bonded contact is a locked spring pair whose normal spring is at rest at the gap
@@ -151,13 +152,15 @@ def take_history(src, exact, npair, fo_t, fo_l, hstate, hsgn, htref, hstretch, h
 def judge_contacts(state, sgn, bond, d, dsi, ds0, kn, ks, mu, eps):
     """One open-close judgement of the unbonded contacts (rules in the module docstring);
     bonded ones stay locked (their failure is judged by bond_failures). Returns
-    (state, sgn, n_open_close, n_shear): the judged states and how many contacts opened or
-    closed, and how many changed between locked and sliding (or their slip direction)."""
+    (state, sgn, n_open_close, n_shear, n_start): the judged states, how many contacts opened
+    or closed, how many changed between locked and sliding (or their slip direction), and how
+    many of those started to slide."""
     m = state.shape[0]
     new = state.copy()
     nsgn = sgn.copy()
     n_oc = 0
     n_sh = 0
+    n_start = 0
     for c in range(m):
         st = state[c]
         if bond[c] >= 0:
@@ -182,7 +185,9 @@ def judge_contacts(state, sgn, bond, d, dsi, ds0, kn, ks, mu, eps):
             n_oc += 1
         elif new[c] != st or nsgn[c] != sgn[c]:
             n_sh += 1
-    return new, nsgn, n_oc, n_sh
+            if st == LOCK:
+                n_start += 1
+    return new, nsgn, n_oc, n_sh, n_start
 
 
 @nb.njit(cache=True)

@@ -45,7 +45,7 @@ from services.dda.contact import (
     block_boxes,
     broad_phase,
 )
-from services.dda.geometry import all_moments
+from services.dda.geometry import all_moments, point_in_polygon
 from services.dda.joints import (
     LOCK,
     LOST,
@@ -63,8 +63,8 @@ from services.dda.profile_lu import bicgstab_lu, jacobi_factor, lu_factor, lu_so
 
 # PF: float parameters.
 (F_KN, F_KS, F_MU, F_COH, F_TEN, F_DT_MAX, F_DT_MIN, F_ALLOWED, F_EPS, F_RNG, F_SIN_TOL,
- F_GROWTH, F_VRATIO, F_ZETA, F_MATCH_TOL) = range(15)
-N_PF = 15
+ F_GROWTH, F_VRATIO, F_ZETA, F_MATCH_TOL, F_PEN_MAX) = range(16)
+N_PF = 16
 # PI: int parameters.
 I_MAXIT, I_IMPACTS, I_REITERATE, I_SETTLING, I_DENSE_LIMIT, I_N_DIRECT, I_MAXKRYLOV = range(7)
 N_PI = 7
@@ -75,8 +75,11 @@ MAX_KRYLOV = 500  # BiCGSTAB iterations before a solve counts as not converged
 STAT_NAMES = ("substeps", "cuts", "iterations", "nonconverged", "state_changes",
               "bonds_broken", "transfers", "impact_steps", "factorizations",
               "krylov_iterations", "shear_changes")
-# Status of `advance`.
+# Status of `advance`, and the kinds of failure in its info array [kind, block a, block b,
+# value, limit]: a vertex moving too far at the smallest step, a contact penetrating too
+# deep at the smallest step, a block passing through another.
 OK, FAILED = 0, 1
+FAIL_DISPLACEMENT, FAIL_PENETRATION, FAIL_PASS_THROUGH = 1, 2, 3
 
 DENSE_LIMIT = 96  # unknowns up to which a dense LU is used
 ITER_RTOL = 1e-9  # relative residual of the iterative solves (D to about 1e-9)
@@ -94,7 +97,8 @@ TRAPEZOIDAL = (0.25, 0.5)
 
 @nb.njit(cache=True)
 def detect(verts, voff, cvx, fixed, rng, sin_tol):
-    """All vertex-edge contacts within rng (contact module): (fo, io, key) sorted by key."""
+    """All vertex-edge contacts within rng (contact module): (fo, io, key) sorted by key, and
+    the broad phase's block pairs."""
     nv = verts.shape[0]
     box = block_boxes(verts, voff)
     pairs = broad_phase(box, fixed, rng)
@@ -112,7 +116,36 @@ def detect(verts, voff, cvx, fixed, rng, sin_tol):
     io = io[idx]
     key = io[:, C_VTX] * nv + io[:, C_EDG]
     order = np.argsort(key, kind="mergesort")
-    return fo[order], io[order], key[order]
+    return fo[order], io[order], key[order], pairs
+
+
+@nb.njit(cache=True)
+def deep_vertex(verts, voff, pairs, limit):
+    """A vertex inside another block deeper than `limit` (a block passing through another,
+    its contact lost): (its block, the other block, depth), or (-1, -1, 0)."""
+    for k in range(pairs.shape[0]):
+        for side in range(2):
+            a = pairs[k, side]
+            b = pairs[k, 1 - side]
+            poly = verts[voff[b]:voff[b + 1]]
+            nbv = poly.shape[0]
+            for v in range(voff[a], voff[a + 1]):
+                px, py = verts[v, 0], verts[v, 1]
+                if not point_in_polygon(px, py, poly):
+                    continue
+                depth = math.inf
+                for e in range(nbv):
+                    x0, y0 = poly[e, 0], poly[e, 1]
+                    ex = poly[(e + 1) % nbv, 0] - x0
+                    ey = poly[(e + 1) % nbv, 1] - y0
+                    ll = ex * ex + ey * ey
+                    tq = min(1.0, max(0.0, ((px - x0) * ex + (py - y0) * ey) / ll))
+                    dx = px - x0 - tq * ex
+                    dy = py - y0 - tq * ey
+                    depth = min(depth, math.sqrt(dx * dx + dy * dy))
+                if depth > limit:
+                    return a, b, depth
+    return -1, -1, 0.0
 
 
 @nb.njit(cache=True)
@@ -251,11 +284,11 @@ def _attempt(h, kd, rhs0, fo, io, gn, gs, dn, rn_damp, state0, ds0, sgn0, bond0,
         dm, fac, fac_ok = _solve(kd, gn, gs, ann, ass, asn, bv, be, midx, rhs, guess, pi,
                                  stats, fac, fac_ok)
         d, dsi = contact_gaps(gn, gs, d0, dm, bv, be, midx)
-        new, nsgn, n_oc, n_sh = judge_contacts(state, sgn, bond, d, dsi, ds0, kn, ks, mu,
-                                               pf[F_EPS])
+        new, nsgn, n_oc, n_sh, n_start = judge_contacts(state, sgn, bond, d, dsi, ds0, kn, ks,
+                                                        mu, pf[F_EPS])
         stats[S_STATE_CHANGES] += n_oc + n_sh
         stats[S_SHEAR_CHANGES] += n_sh
-        if n_oc == 0 and (n_sh == 0 or pi[I_REITERATE] == 0):
+        if n_oc == 0 and (n_start == 0 or pi[I_REITERATE] == 0):
             nbroke = 0
             if any_bond:
                 nbroke = bond_failures(new, nsgn, bond, gap, d, dsi, ds0, bond_length, kn, ks,
@@ -271,13 +304,22 @@ def _attempt(h, kd, rhs0, fo, io, gn, gs, dn, rn_damp, state0, ds0, sgn0, bond0,
 def _substep(h, verts, voff, cvx, fixed, rho, emat, mov, midx, cen, rot, vel, acc, stress,
              hist, bond_length, bond_failed_t, bond_mode, vloads, pi0, pi1, pt, plen,
              pressure, accel, tt, pf, pi, stats, fac, fac_ok):
-    """One sub-step of at most h. Returns (status, h taken, umax, allowed, history, last,
+    """One sub-step of at most h. Returns (status, h taken, failure info, history, last,
     fac, fac_ok)."""
     (hkey, hpair, hpt, hnp, hstate, hsgn, htref, hstretch, hbond, hgap, himp) = hist
     nb_ = voff.shape[0] - 1
     settling = pi[I_SETTLING] != 0
-    fo, io, key = detect(verts, voff, cvx, fixed, pf[F_RNG], pf[F_SIN_TOL])
+    fo, io, key, pairs = detect(verts, voff, cvx, fixed, pf[F_RNG], pf[F_SIN_TOL])
     m = key.shape[0]
+    info = np.zeros(5)
+    da, db, depth = deep_vertex(verts, voff, pairs, pf[F_PEN_MAX])
+    if da >= 0:
+        info[0], info[1], info[2], info[3], info[4] = (FAIL_PASS_THROUGH, da, db, depth,
+                                                       pf[F_PEN_MAX])
+        z8 = np.zeros(m, np.int8)
+        zf = np.zeros(m)
+        return (FAILED, h, info, hist, (fo, io, z8, z8, zf, zf, zf, np.full(m, -1, np.int64),
+                                        zf), fac, fac_ok)
     bv = io[:, C_BV].copy()
     be = io[:, C_BE].copy()
     pair, npair = pair_frames(bv, be, fo[:, C_NX].copy(), fo[:, C_NY].copy(), nb_)
@@ -356,7 +398,6 @@ def _substep(h, verts, voff, cvx, fixed, rho, emat, mov, midx, cen, rot, vel, ac
     oc_cuts = 0
     allowed = pf[F_ALLOWED]
     status = OK
-    umax = 0.0
     while True:
         c2, c1, c0 = _newmark(h, scheme)
         kd, rhs0 = block_system(verts, voff, mom, rho, emat, stress, vel, acc, vl, accel, mov,
@@ -370,28 +411,42 @@ def _substep(h, verts, voff, cvx, fixed, rho, emat, mov, midx, cen, rot, vel, ac
         for k in range(mov.shape[0]):
             dfull[mov[k]] = dm[k]
         umax = vertex_displacements(verts, voff, mom, dfull, mov)
-        if ok and umax <= allowed:
+        pen = 0.0
+        worst = -1
+        for c in range(m):
+            if st_used[c] > OPEN and -d[c] > pen:
+                pen = -d[c]
+                worst = c
+        deep = pen > pf[F_PEN_MAX]
+        if ok and umax <= allowed and not deep:
             break
-        if not ok and umax <= allowed and oc_cuts >= MAX_OPEN_CLOSE_CUTS:
+        if not ok and umax <= allowed and not deep and oc_cuts >= MAX_OPEN_CLOSE_CUTS:
             stats[S_NONCONVERGED] += 1
             break
         if h <= pf[F_DT_MIN] * (1 + 1e-9):
-            if not ok:
+            if not ok and not deep:
                 stats[S_NONCONVERGED] += 1
                 break
             status = FAILED
+            if deep:
+                info[0], info[1], info[2] = FAIL_PENETRATION, bv[worst], be[worst]
+                info[3], info[4] = pen, pf[F_PEN_MAX]
+            else:
+                info[0], info[3], info[4] = FAIL_DISPLACEMENT, umax, allowed
             break
         stats[S_CUTS] += 1
-        if not ok:
+        if not ok and not deep:
             oc_cuts += 1
+            h_new = h / 3.0
+        elif deep:
             h_new = h / 3.0
         else:
             h_new = h * max(0.1, min(0.5, 0.9 * allowed / umax))
         h = max(h_new, pf[F_DT_MIN])
         tt[1] = h
     if status == FAILED:
-        return status, h, umax, allowed, hist, (fo, io, state0, sgn0, d, dsi, ds0, bond0,
-                                                gap0), fac, fac_ok
+        return status, h, info, hist, (fo, io, state0, sgn0, d, dsi, ds0, bond0,
+                                       gap0), fac, fac_ok
     # impact flags for the next step
     imp = np.full(m, -1.0)
     if impacts:
@@ -475,7 +530,7 @@ def _substep(h, verts, voff, cvx, fixed, rho, emat, mov, midx, cen, rot, vel, ac
             stats[S_BONDS_BROKEN] += 1
     stats[S_SUBSTEPS] += 1
     tt[0] = t_end
-    return (status, h, umax, allowed, (nk, npr, npt, nnp, nst, nsg, ntr, nsr, nbd, ngp, nim),
+    return (status, h, info, (nk, npr, npt, nnp, nst, nsg, ntr, nsr, nbd, ngp, nim),
             (fo, io, st_used, sg_used, d, dsi, ds0, bond, gap), fac, fac_ok)
 
 
@@ -484,22 +539,24 @@ def advance(duration, verts, voff, cvx, fixed, rho, emat, mov, midx, cen, rot, v
             stress, hist, bond_length, bond_failed_t, bond_mode, vloads, pi0, pi1, pt, plen,
             pressure, accel, tt, pf, pi, stats, last, fac, fac_ok):
     """Advance exactly by `duration` (tt = [t, h] in place; h grows back by the growth
-    factor after a cut). Returns (status, umax, allowed, h, history, last, fac, fac_ok):
-    status FAILED when a step at the smallest dt still moved a vertex too far."""
+    factor after a cut). Returns (status, info, h, history, last, fac, fac_ok): status
+    FAILED, with info [kind, block a, block b, value, limit], when a step at the smallest dt
+    still moved a vertex too far or let a contact penetrate too deep, or a block is found
+    inside another."""
     t_end = tt[0] + duration
     remaining = duration
     while remaining > 1e-12 * max(duration, 1e-300):
         hh = min(tt[1], remaining)
         if remaining - hh < 1e-6 * hh:
             hh = remaining
-        (status, taken, umax, allowed, hist, last, fac, fac_ok) = _substep(
+        (status, taken, info, hist, last, fac, fac_ok) = _substep(
             hh, verts, voff, cvx, fixed, rho, emat, mov, midx, cen, rot, vel, acc, stress,
             hist, bond_length, bond_failed_t, bond_mode, vloads, pi0, pi1, pt, plen, pressure,
             accel, tt, pf, pi, stats, fac, fac_ok)
         if status != OK:
-            return status, umax, allowed, taken, hist, last, fac, fac_ok
+            return status, info, taken, hist, last, fac, fac_ok
         remaining -= taken
         if taken == hh and hh == tt[1]:  # a whole step, not cut: grow back
             tt[1] = min(pf[F_DT_MAX], tt[1] * pf[F_GROWTH])
     tt[0] = t_end
-    return OK, 0.0, 0.0, tt[1], hist, last, fac, fac_ok
+    return OK, np.zeros(5), tt[1], hist, last, fac, fac_ok

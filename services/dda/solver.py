@@ -83,11 +83,12 @@ class Params:
     velocity_ratio: float = 1.0
     plane: str = "strain"
     restitution: float | None = None  # normal restitution of a point impact; None: Eq. 17
-    reiterate_shear: bool = False  # solve again when a contact changes locked <-> sliding
+    reiterate_shear: bool = True  # solve again when a contact starts to slide (off: ntdda)
     lock_initial: bool = True  # contacts closed at t = 0 start locked (else open, as ntdda)
     bond_distance: float = 0.015  # m: contacts closer than this are bonded
     bond_min_length: float = 0.1  # m: bond length of a point contact (tip or corner on a face)
     n_direct: int = N_DIRECT
+    max_penetration_ratio: float = 0.5  # deepest contact penetration / the contact range
 
 
 _HIST = ("hkey", "hpair", "hpt", "hnp", "hstate", "hsgn", "htref", "hstretch", "hbond",
@@ -104,7 +105,13 @@ def _no_factors():
 
 
 class StepFailed(RuntimeError):
-    """The sub-step could not be made to converge above the smallest time step."""
+    """A step could not be taken: it did not converge, or let a contact penetrate too deep,
+    above the smallest time step, or a block was found inside another. `blocks` names the
+    pair (indices; -1 when none)."""
+
+    def __init__(self, message: str, blocks: tuple[int, int] = (-1, -1)) -> None:
+        super().__init__(message)
+        self.blocks = blocks
 
 
 class DdaModel:
@@ -112,8 +119,10 @@ class DdaModel:
 
     def __init__(self, polygons: list[np.ndarray], fixed: list[bool] | np.ndarray,
                  density: np.ndarray, young: np.ndarray, poisson: np.ndarray,
-                 params: Params, gravity: float = 9.81, bondable: np.ndarray | None = None):
+                 params: Params, gravity: float = 9.81, bondable: np.ndarray | None = None,
+                 names: list[str] | None = None):
         self.p = params
+        self.names = list(names) if names else []
         self.nb = len(polygons)
         nvs = [len(v) for v in polygons]
         self.voff = np.zeros(self.nb + 1, np.int64)
@@ -194,8 +203,8 @@ class DdaModel:
 
     # ---------------------------------------------------------------- contacts
     def _detect(self):
-        fo, io, key = kernel.detect(self.verts, self.voff, self.cvx, self.fixed, self.rng,
-                                    self.sin_tol)
+        fo, io, key, _pairs = kernel.detect(self.verts, self.voff, self.cvx, self.fixed,
+                                            self.rng, self.sin_tol)
         pair, npair = pair_frames(io[:, C_BV].copy(), io[:, C_BE].copy(), fo[:, C_NX].copy(),
                                   fo[:, C_NY].copy(), self.nb)
         return fo, io, key, pair, npair
@@ -282,6 +291,7 @@ class DdaModel:
         pf[kernel.F_VRATIO] = 0.0 if self.settling else p.velocity_ratio
         pf[kernel.F_ZETA] = self.zeta
         pf[kernel.F_MATCH_TOL] = self.rng + p.max_disp_ratio * self.size
+        pf[kernel.F_PEN_MAX] = p.max_penetration_ratio * self.rng
         pi = np.zeros(kernel.N_PI, np.int64)
         pi[kernel.I_MAXIT] = p.max_iterations
         pi[kernel.I_IMPACTS] = int(self.impacts)
@@ -308,7 +318,7 @@ class DdaModel:
         tt = np.array([self.t, self.h])
         pressure = (np.ascontiguousarray(self.pressure, float)
                     if self.pressure.size and np.any(self.pressure) else np.zeros(0))
-        status, umax, allowed, h, hist, last, fac, fac_ok = kernel.advance(
+        status, info, h, hist, last, fac, fac_ok = kernel.advance(
             float(duration), self.verts, self.voff, self.cvx, self.fixed, self.rho, self.emat,
             self.mov, self.midx, self.cen, self.rot, self.vel, self.acc, self.stress,
             self._hist(), self.bond_length, self.bond_failed_t, self.bond_mode,
@@ -321,9 +331,27 @@ class DdaModel:
         self._fac, self._fac_ok = fac, fac_ok
         self.t, self.h = float(tt[0]), float(tt[1])
         if status != kernel.OK:
-            raise StepFailed(
-                f"displacement {umax:.3g} m in a step of {h:.3g} s exceeds "
-                f"{allowed:.3g} m at the smallest time step")
+            raise StepFailed(self._failure(info, h), (int(info[1]), int(info[2])))
+
+    def block_name(self, b: int) -> str:
+        return self.names[b] if self.names else f"block {b}"
+
+    def _failure(self, info: np.ndarray, h: float) -> str:
+        kind = int(info[0])
+        a, b = (self.block_name(int(info[k])) for k in (1, 2))
+        mm = 1e3 * info[3]
+        lim = 1e3 * info[4]
+        penalty = (f"the penalty {self.p.penalty:.3g} N/m (dda.penalty_N_per_m) is too soft "
+                   f"for the load, or the time step too long")
+        if kind == kernel.FAIL_PENETRATION:
+            return (f"{a} penetrates {b} by {mm:.2f} mm, more than {lim:.2f} mm "
+                    f"(dda.max_penetration_ratio of the contact range), even at the smallest "
+                    f"time step {h:.3g} s: {penalty}")
+        if kind == kernel.FAIL_PASS_THROUGH:
+            return (f"{a} has passed into {b} ({mm:.2f} mm deep, the contact lost): "
+                    f"{penalty}")
+        return (f"displacement {info[3]:.3g} m in a step of {h:.3g} s exceeds "
+                f"{info[4]:.3g} m at the smallest time step")
 
     def settle(self, duration: float, dt: float) -> None:
         """Static relaxation (Shi's dynamic ratio 0: velocities and accelerations dropped

@@ -72,7 +72,7 @@ def linear_system(m: DdaModel, h: float, sliding_every: int = 0):
     geometry at step h, every contact within range closed and locked, every
     `sliding_every`-th one sliding instead (0: none): the arguments of kernel._solve,
     (kd, gn, gs, ann, ass, asn, bv, be, midx, rhs)."""
-    fo, io, _key = kernel.detect(m.verts, m.voff, m.cvx, m.fixed, m.rng, m.sin_tol)
+    fo, io, _key, _pairs = kernel.detect(m.verts, m.voff, m.cvx, m.fixed, m.rng, m.sin_tol)
     mom = all_moments(m.verts, m.voff)
     edge = m.verts[io[:, C_EDG]]
     bv, be = io[:, C_BV].copy(), io[:, C_BE].copy()

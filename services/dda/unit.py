@@ -14,10 +14,11 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from services.dda.loads import ProbeLoad
+from services.dda.loads import ProbeLoad, hydrostatic_pressure
 from services.dda.solver import DdaModel, Params, StepFailed
 from services.protocol.unit import POSE, PRESSURE, Port, Ports, UnitError
 from services.scene.model import Scene
+from services.scene.settings_dda import penalty_warning
 
 GROUND_KINDS = ("seabed", "beach", "mound")
 
@@ -34,6 +35,7 @@ def params_from_scene(scene: Scene) -> Params:
         max_iterations=s.open_close_max_iterations, range_ratio=s.contact_range_ratio,
         tol_ratio=s.open_close_tolerance_ratio, angle_tol_deg=s.angle_tolerance_deg,
         growth=s.step_growth, velocity_ratio=s.velocity_ratio, plane=s.plane,
+        max_penetration_ratio=s.max_penetration_ratio,
         restitution=s.contact_restitution, bond_distance=c.bond_distance_m,
         bond_min_length=c.bond_point_length_m,
     )
@@ -72,6 +74,7 @@ def model_from_scene(scene: Scene) -> DdaModel:
         np.array([blk.material.young_modulus for blk in b]),
         np.array([blk.material.poisson_ratio for blk in b]),
         params_from_scene(scene), gravity=scene.water.gravity, bondable=bondable_pairs(scene),
+        names=[blk.name for blk in b],
     )
 
 
@@ -83,7 +86,6 @@ class DdaUnit:
         self.model: DdaModel | None = None
         self.load: ProbeLoad | None = None
         self.pressure = np.zeros(0)
-        self.settle_pending = False
 
     def setup(self, scene: Scene) -> Ports:
         self.scene = scene
@@ -91,15 +93,46 @@ class DdaUnit:
         self.load = ProbeLoad(scene.probes, self.model.voff)
         self.model.set_probes(self.load.i0, self.load.i1, self.load.t, self.load.length)
         self.pressure = np.zeros(scene.probes.count)
-        # Static relaxation, if asked for, runs at the first step under its pressure.
-        self.settle_pending = scene.scenario.dda.settle_s > 0
+        self._settle(scene)
         return Ports(
             inputs=(Port(PRESSURE, (scene.probes.count,), "Pa",
                          "gauge pressure at the probe points (Eq. 22-23)"),),
             outputs=(Port(POSE, (scene.n_blocks, 3), "m, m, rad",
                           "centroid displacement and rotation of every block"),),
-            info={"model": "dda", "method": "Shi (1992) DDA, open-close, penalty contacts"},
+            info=self._info(scene),
         )
+
+    def _settle(self, scene: Scene) -> None:
+        """Rest before the wave: a static relaxation (dda.settle_s) under gravity and the
+        still water's hydrostatic pressure on the probes, before the first coupling window,
+        so the run starts with every block at rest on its contact springs (the settlement
+        stays in the pose; the clock does not move)."""
+        s = scene.scenario.dda
+        m = self._need()
+        if s.settle_s <= 0:
+            return
+        w = scene.water
+        m.pressure = hydrostatic_pressure(self.probe_points(), w.still_level, w.density,
+                                          w.gravity)
+        try:
+            m.settle(s.settle_s, s.settle_step_s)
+        except StepFailed as exc:
+            raise UnitError("dda", f"settling (dda.settle_s): {self._explain(exc)}") from None
+        m.pressure = np.zeros(scene.probes.count)
+
+    def _explain(self, exc: StepFailed) -> str:
+        """The failure, with the penalty advice when a contact gave way."""
+        warn = self._info(self.scene)["warnings"] if self.scene else ""
+        if exc.blocks[0] >= 0 and warn:
+            return f"{exc}; {warn}"
+        return str(exc)
+
+    @staticmethod
+    def _info(scene: Scene) -> dict[str, str]:
+        info = {"model": "dda", "method": "Shi (1992) DDA, open-close, penalty contacts",
+                "warnings": penalty_warning(scene.scenario.dda.penalty_N_per_m, scene.blocks,
+                                            scene.water.gravity) or ""}
+        return info
 
     def _need(self) -> DdaModel:
         if self.model is None:
@@ -120,14 +153,9 @@ class DdaUnit:
         m.pressure = self.pressure
         m.t = float(t)
         try:
-            if self.settle_pending:
-                assert self.scene is not None
-                s = self.scene.scenario.dda
-                m.settle(s.settle_s, s.settle_step_s)
-                self.settle_pending = False
             m.advance(float(dt))
         except StepFailed as exc:
-            raise UnitError("dda", str(exc)) from None
+            raise UnitError("dda", self._explain(exc)) from None
         return {POSE: m.pose()}
 
     def contact_state(self) -> dict[str, np.ndarray]:
@@ -144,14 +172,12 @@ class DdaUnit:
         return v0 + self.load.t[:, None] * (v1 - v0)
 
     def save(self) -> bytes:
-        return pickle.dumps({"model": self._need().save(), "pressure": self.pressure,
-                             "settle_pending": self.settle_pending})
+        return pickle.dumps({"model": self._need().save(), "pressure": self.pressure})
 
     def restore(self, state: bytes) -> None:
         d = pickle.loads(state)
         self._need().restore(d["model"])
         self.pressure = d["pressure"].copy()
-        self.settle_pending = d["settle_pending"]
 
     def close(self) -> None:
         self.model = None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -12,7 +13,11 @@ class DdaSettings(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    penalty_N_per_m: float = Field(2e8, gt=0, description="contact penalty spring P (Eq. 21), N/m")
+    penalty_N_per_m: float = Field(
+        2e8, gt=0,
+        description="contact penalty spring P (Eq. 21), N/m; a warning (penalty_warning) says "
+        "when it lets the heaviest block sink more than 1 mm into its support",
+    )
     shear_penalty_ratio: float = Field(
         1.0, gt=0, le=10.0, description="shear spring / normal spring P (Shi: 1 or 1/(2(1+nu)))"
     )
@@ -42,6 +47,12 @@ class DdaSettings(BaseModel):
     velocity_ratio: float = Field(
         1.0, ge=0, le=1.0, description="Shi's dynamic ratio: 1 fully dynamic, 0 static relaxation"
     )
+    max_penetration_ratio: float = Field(
+        0.5, gt=0, le=1.0,
+        description="deepest contact penetration allowed, as a fraction of the contact range; "
+        "beyond it the step is cut, and at the smallest step the run fails naming the blocks "
+        "(a penalty too soft for the load would let a block sink through its support)",
+    )
     contact_restitution: float | None = Field(
         None, ge=0, le=1.0,
         description="normal restitution e of a point impact, the same at any time step: "
@@ -50,11 +61,35 @@ class DdaSettings(BaseModel):
         "paper states it, whose numerical damping makes the restitution depend on dt",
     )
     settle_s: float = Field(
-        0.0, ge=0, le=100.0,
-        description="static relaxation before the first step, under that step's pressure "
-        "(velocities zeroed each step: Shi's dynamic ratio 0), so the blocks start at rest "
-        "on their supports; 0: start as built",
+        1.0, ge=0, le=100.0,
+        description="static relaxation at set-up, before the first coupling window, under "
+        "gravity and the still water's hydrostatic pressure (velocities zeroed each step: "
+        "Shi's dynamic ratio 0), so the blocks start at rest on their supports and do not "
+        "bounce when the wave arrives; 0: start as built",
     )
     settle_step_s: float = Field(
         0.05, gt=0, le=1.0, description="time step of the static relaxation, s"
     )
+
+
+# Static penetration of the heaviest block below which the penalty is taken as stiff enough.
+PENETRATION_TARGET_M = 1e-3
+
+
+def penalty_warning(penalty: float, blocks: Iterable, gravity: float) -> str | None:
+    """The warning for a penalty P under which the heaviest movable block, resting on two
+    corner contacts, sinks more than 1 mm into its support (static penetration W / (2 P),
+    buoyancy left out), with the penalty that would keep it at 1 mm; None when P is stiffer.
+    `blocks`: the scene's blocks (name, fixed, mass)."""
+    movable = [b for b in blocks if not b.fixed]
+    if not movable:
+        return None
+    heavy = max(movable, key=lambda b: b.mass)
+    weight = heavy.mass * gravity
+    sink = weight / (2.0 * penalty)
+    if sink <= PENETRATION_TARGET_M:
+        return None
+    need = weight / (2.0 * PENETRATION_TARGET_M)
+    return (f"dda.penalty_N_per_m = {penalty:.3g} N/m lets the heaviest block ({heavy.name}, "
+            f"{weight / 1e6:.3g} MN/m) sink about {1e3 * sink:.1f} mm into its support "
+            f"(W / 2P); under {1e3 * PENETRATION_TARGET_M:g} mm needs at least {need:.2g} N/m")
