@@ -17,6 +17,11 @@ $(STAMP): pyproject.toml
 	  $(PY) -m venv $(VENV); }
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@echo "compiling the numba kernels (DDA, SGN) into their cache, once: about a minute"
+	@d=$$(mktemp -d) && $(BIN)/cosim run $(DEMO_SCENARIO) --fluid sgn --no-progress \
+	  --set coupling.duration_s=0.05 --set contact.cohesion_Pa=2e6 \
+	  --set contact.tensile_strength_Pa=0.7e6 --out $$d/warm-up > $$d/log 2>&1 \
+	  || { cat $$d/log; rm -rf $$d; exit 1; }; rm -rf $$d
 	@touch $(STAMP)
 
 venv: $(STAMP)

@@ -1,8 +1,11 @@
-"""Benchmark of the DDA solid unit (issue 3): wall time per simulated second for the paper
-scene, and time per step for brick walls on a fixed base (as ntdda's, FACTS.md) and for a
-loose pile. Prints the figures and writes bench/results/dda_steps.json. Never fails on time.
+"""Benchmark of the DDA solid unit: wall time per simulated second for the paper scene, the
+whole 30 s paper run with SGN (`cosim run`, as a process: warm, and cold with an empty numba
+cache, i.e. what a fresh clone would pay without `make venv`'s warm-up), and time per step
+for brick walls on a fixed base and a loose pile. Prints the figures and writes
+bench/results/dda_steps.json. Never fails on time. The side-by-side with ntdda on its own
+brick wall is bench/dda_vs_ntdda.py.
 
-    .venv/bin/python bench/dda_steps.py [--quick]
+    .venv/bin/python bench/dda_steps.py [--quick] [--no-cold]
 """
 
 from __future__ import annotations
@@ -12,6 +15,8 @@ import itertools
 import json
 import os
 import platform
+import subprocess
+import tempfile
 import time
 from pathlib import Path
 
@@ -110,14 +115,51 @@ def paper_scene(duration: float, shape: str) -> dict:
             float(np.abs(pose[mov, :2]).max()), "wall_for_30s_s": 30.0 * wall / duration}
 
 
+def paper_run(cold: bool, repeats: int) -> dict:
+    """`cosim run` of the paper scenario with SGN, 30 s, as a whole process (start-up, set-up
+    and logging included): wall and CPU seconds of each repeat; cold runs get an empty numba
+    cache directory (every kernel compiled), warm ones the package's cache."""
+    walls, cpus = [], []
+    for _ in range(repeats):
+        with tempfile.TemporaryDirectory(prefix="dda-bench-") as tmp:
+            env = dict(os.environ)
+            if cold:
+                env["NUMBA_CACHE_DIR"] = str(Path(tmp) / "numba-cache")
+            cmd = [str(ROOT / ".venv/bin/cosim"), "run", str(ROOT / "scenarios/paper-caisson.toml"),
+                   "--fluid", "sgn", "--no-progress", "--out", str(Path(tmp) / "run")]
+            r0 = os.times()
+            t0 = time.perf_counter()
+            proc = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+            walls.append(time.perf_counter() - t0)
+            r1 = os.times()
+            cpus.append((r1.children_user - r0.children_user)
+                        + (r1.children_system - r0.children_system))
+            if proc.returncode != 0:
+                raise RuntimeError(f"cosim run failed: {proc.stderr[-500:]}")
+    return {"cold": cold, "wall_s": walls, "cpu_s": cpus, "median_wall_s": float(np.median(walls))}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="shorter runs")
+    ap.add_argument("--no-cold", action="store_true", help="skip the cold (compiling) run")
     args = ap.parse_args()
     out: dict = {"machine": platform.processor() or platform.machine(),
                  "python": platform.python_version(), "cpus": os.cpu_count(),
                  "load_average_at_start": os.getloadavg(), "paper_scene": [],
                  "brick_wall": [], "loose_pile": []}
+    warm = paper_run(False, 1 if args.quick else 3)
+    out["paper_run_sgn_30s_warm"] = warm
+    print(f"paper run, SGN + DDA, 30 s (cosim run, whole process): warm "
+          f"{warm['median_wall_s']:.2f} s wall (median of {len(warm['wall_s'])}; cpu "
+          f"{np.median(warm['cpu_s']):.2f} s)", flush=True)
+    if not args.no_cold:
+        cold = paper_run(True, 1)
+        out["paper_run_sgn_30s_cold"] = cold
+        ratio = cold["median_wall_s"] / warm["median_wall_s"]
+        print(f"paper run, cold (empty numba cache: every kernel compiled): "
+              f"{cold['median_wall_s']:.2f} s wall, {ratio:.1f} x the warm run; `make venv` "
+              f"compiles them once, so a fresh clone's first run is the warm one", flush=True)
     dur = 5.0 if args.quick else 30.0
     for shape in ("cube", "tetrapod", "accropod"):
         r = paper_scene(dur, shape)
@@ -151,7 +193,6 @@ def main() -> None:
     out["load_average_at_end"] = os.getloadavg()
     print(f"load average (1 min) at start {out['load_average_at_start'][0]:.2f}, at end "
           f"{out['load_average_at_end'][0]:.2f} on {os.cpu_count()} cores")
-    out["ntdda_reference_ms_per_step"] = {"19": 0.061, "211": 2.7, "821": 45.0, "1621": 189.0}
     path = ROOT / "bench/results/dda_steps.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2))

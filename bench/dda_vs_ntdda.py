@@ -19,9 +19,10 @@ For each wall the two run in turn (ntdda, ours, ntdda, ours, ...), --repeats tim
 this machine: time per step (mean over the steps after the first, each program's own clock:
 ntdda's per-step marks from its driver, our perf_counter around DdaModel.advance), the ratio
 ours / ntdda pair by pair (median of the pairs), open-close iterations per step, and the
-agreement of the displacement fields: every block's centroid displacement (mean of its
+agreement of the displacement fields: every brick's centroid displacement (mean of its
 vertices, as the driver writes) after the run, ours against ntdda's, as max |difference| over
-max |ntdda| and the RMS ratio. Prints a table; writes bench/results/dda_vs_ntdda.json.
+max |ntdda| and the RMS ratio, raw and with the uniform settlement of ntdda's elastic base
+(held by springs) taken off. Prints a table; writes bench/results/dda_vs_ntdda.json.
 
 ntdda is not part of this repository: build it headless from github:doolin/ntdda (commit
 4668673) with the driver and two patches described in `build_notes()`.
@@ -203,7 +204,8 @@ def _ntdda_iterations(folder: Path) -> float | None:
     return float(steps[:, 3].mean()) if steps.size else None
 
 
-def our_model(nx: int, ny: int, reiterate: bool = False) -> DdaModel:
+def our_model(nx: int, ny: int, reiterate: bool = False,
+              n_direct: int | None = None) -> DdaModel:
     polys = wall_blocks(nx, ny)
     n = len(polys)
     w0 = w0_of(nx, ny)
@@ -213,14 +215,14 @@ def our_model(nx: int, ny: int, reiterate: bool = False) -> DdaModel:
         friction=math.tan(math.radians(PHI_DEG)), dt_max=DT, dt_min=1e-7,
         max_disp_ratio=MAX_DISP / size, range_ratio=2.5 * MAX_DISP / size, max_iterations=8,
         tol_ratio=OPENCLOSE * w0 / size, plane="stress", lock_initial=False,
-        reiterate_shear=reiterate)
+        reiterate_shear=reiterate, **({} if n_direct is None else {"n_direct": n_direct}))
     return DdaModel(polys, [True] + [False] * (n - 1), np.full(n, DENSITY), np.full(n, YOUNG),
                     np.full(n, NU), params, gravity=G)
 
 
-def run_ours(nx: int, ny: int, steps: int) -> dict:
+def run_ours(nx: int, ny: int, steps: int, n_direct: int | None = None) -> dict:
     """Our solver on the same wall: the first step timed apart (as ntdda's), then the rest."""
-    m = our_model(nx, ny)
+    m = our_model(nx, ny, n_direct=n_direct)
     c0 = np.array([v.mean(axis=0) for v in m.vertices()])
     t0 = time.perf_counter()
     m.advance(DT)
@@ -238,7 +240,10 @@ def run_ours(nx: int, ny: int, steps: int) -> dict:
 
 def agreement(ours: dict, ref: dict) -> dict:
     """Block by block (matched by initial centroid): max |d_ours - d_ntdda| over max |d_ntdda|
-    and the RMS of the difference over the RMS of ntdda's field."""
+    and the RMS of the difference over the RMS of ntdda's field; and the same after taking
+    off the uniform vertical shift of the bottom row (mean dy difference of the bricks on the
+    base): ntdda's base is an elastic block (E = 1 MPa) on three fixed-point springs, which
+    settles under the wall and carries every brick down with it; ours is a fixed block."""
     order = []
     for c in ref["centroids"]:
         k = int(np.argmin(np.hypot(*(ours["centroids"] - c).T)))
@@ -247,12 +252,18 @@ def agreement(ours: dict, ref: dict) -> dict:
         order.append(k)
     d_ours = ours["disp"][order]
     d_ref = ref["disp"]
-    diff = d_ours - d_ref
-    scale = float(np.abs(d_ref).max())
-    return {"max_abs_diff_m": float(np.abs(diff).max()), "max_abs_ntdda_m": scale,
-            "max_diff_over_max": float(np.abs(diff).max() / scale) if scale else math.nan,
-            "rms_ratio": float(np.sqrt((diff ** 2).mean() / (d_ref ** 2).mean()))
-            if scale else math.nan}
+    bricks = ref["centroids"][:, 1] > 0.0
+    bottom = bricks & (ref["centroids"][:, 1] < BH)
+    shift = float(np.mean(d_ref[bottom, 1] - d_ours[bottom, 1]))
+    out = {"base_shift_m": shift}
+    for tag, dr in (("", d_ref), ("_base_shift_removed", d_ref - np.array([0.0, shift]))):
+        diff = (d_ours - dr)[bricks]
+        scale = float(np.abs(dr[bricks]).max())
+        out[f"max_abs_diff_m{tag}"] = float(np.abs(diff).max())
+        out[f"max_diff_over_max{tag}"] = float(np.abs(diff).max() / scale) if scale else math.nan
+        out[f"rms_ratio{tag}"] = (float(np.sqrt((diff ** 2).mean() / (dr[bricks] ** 2).mean()))
+                                  if scale else math.nan)
+    return out
 
 
 def main() -> int:
@@ -262,6 +273,8 @@ def main() -> int:
                     help=f"walls by block count, of {sorted(WALLS)}")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--steps-scale", type=float, default=1.0, help="scale the step counts")
+    ap.add_argument("--n-direct", type=int, default=None,
+                    help="override Params.n_direct (blocks up to which the profile LU is used)")
     ap.add_argument("--out", default=str(ROOT / "bench/results/dda_vs_ntdda.json"))
     args = ap.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
@@ -290,7 +303,8 @@ def main() -> int:
     if exe is None:
         print("no reference run: ntdda was not given (--ntdda PATH); our figures only")
     print(f"{'blocks':>6} {'steps':>5} {'ours ms/step':>13} {'ntdda ms/step':>14} "
-          f"{'ours/ntdda':>10} {'it/step ours':>12} {'it/step ntdda':>13} {'disp agreement':>16}")
+          f"{'ours/ntdda':>10} {'it/step ours':>12} {'it/step ntdda':>13} {'disp RMS diff':>13} "
+          f"{'(base shift off)':>16}")
     for n in sizes:
         nx, ny = WALLS[n]
         steps = max(5, round(STEPS[n] * args.steps_scale))
@@ -303,7 +317,7 @@ def main() -> int:
                 if exe:
                     ref = run_ntdda(exe, folder, timeout=3600)
                     ref_runs.append(ref)
-                ours = run_ours(nx, ny, steps)
+                ours = run_ours(nx, ny, steps, args.n_direct)
                 ours_runs.append(ours)
                 if exe:
                     ratios.append(ours["ms_per_step"] / ref["ms_per_step"])
@@ -329,9 +343,11 @@ def main() -> int:
             line += (f"{statistics.median(row['ntdda_ms_per_step']):14.4f} "
                      f"{row['ratio_median']:10.2f} {o['iterations_per_step']:12.2f} "
                      f"{(f'{it_ref:.2f}' if it_ref is not None else 'n/a'):>13} "
-                     f"{row['agreement']['rms_ratio']:16.3g}")
+                     f"{row['agreement']['rms_ratio']:13.3g} "
+                     f"{row['agreement']['rms_ratio_base_shift_removed']:16.3g}")
         else:
-            line += f"{'-':>14} {'-':>10} {o['iterations_per_step']:12.2f} {'-':>13} {'-':>16}"
+            line += (f"{'-':>14} {'-':>10} {o['iterations_per_step']:12.2f} {'-':>13} {'-':>13} "
+                     f"{'-':>16}")
         print(line, flush=True)
         report["walls"].append(row)
     report["load_average_at_end"] = os.getloadavg()
@@ -342,8 +358,9 @@ def main() -> int:
             report[f"{who}_growth_exponent"] = float(np.polyfit(np.log(b), np.log(t), 1)[0])
         print(f"growth of the time per step with N: ours N^{report['ours_growth_exponent']:.2f},"
               f" ntdda N^{report['ntdda_growth_exponent']:.2f}")
-    print("ratios: ours / ntdda per step, median of the interleaved pairs; disp agreement: "
-          "RMS of (ours - ntdda) over RMS of ntdda's block displacements")
+    print("ratios: ours / ntdda per step, median of the interleaved pairs; disp RMS diff: RMS "
+          "of (ours - ntdda) over RMS of ntdda's brick displacements, then with the uniform "
+          "settlement of ntdda's elastic, spring-held base taken off")
     print(f"load average (1 min) {report['load_average_at_start'][0]:.2f} at start, "
           f"{report['load_average_at_end'][0]:.2f} at end, {os.cpu_count()} cores")
     path = Path(args.out)

@@ -29,10 +29,11 @@ def _drop_stale_numba_cache() -> None:
     """numba's cache (cache=True) is checked against each function's own source file only:
     a kernel in one module that calls a jitted function of another keeps its old machine
     code when only the callee changed. So the cache files of this package are dropped
-    whenever any of its sources differs from the ones they were compiled from (a hash kept
-    beside them)."""
+    whenever any of its modules with jitted code differs from the ones they were compiled
+    from (a hash kept beside them)."""
     here = Path(__file__).resolve().parent
-    digest = hashlib.sha1(b"".join(p.read_bytes() for p in sorted(here.glob("*.py"))))
+    sources = [p.read_bytes() for p in sorted(here.glob("*.py"))]
+    digest = hashlib.sha1(b"".join(s for s in sources if b"nb.njit" in s))
     cache = here / "__pycache__"
     stamp = cache / "numba-sources.sha1"
     try:

@@ -16,9 +16,9 @@ vertex penetrates by more than eps; closed -> open when the gap opens by more th
 (the hysteresis keeps a contact that carries nothing from flipping open and closed within
 a step; the tension it allows, P eps / 10, is negligible);
 locked -> sliding when the shear spring force exceeds mu N; sliding -> locked when the
-spring-slider stretch falls below mu N / Ks by more than eps / 10 (the slip reverses; as
-ntdda's shear tolerance) and the contact can hold that much (mu N > Ks eps / 10), so that a
-contact that carries nothing does not flip between locked and sliding every step.
+spring-slider stretch falls below mu N / Ks by more than eps / 10 (the slip reverses by
+more than ntdda's shear tolerance, so that a contact that carries nothing does not flip
+between locked and sliding at every step).
 The open-close iteration of a step has converged when no contact opens or closes and none
 starts to slide (a sliding one that locks again, or reverses, does so from the next step);
 with Params.reiterate_shear off, a contact that starts to slide also waits for the next
@@ -177,10 +177,8 @@ def judge_contacts(state, sgn, bond, d, dsi, ds0, kn, ks, mu, eps):
                 if abs(ks * tot) > cap:
                     new[c] = SLIDE
                     nsgn[c] = 1 if tot > 0.0 else -1
-            else:
-                hold = ks * OPEN_FRACTION * eps
-                if cap > hold and sgn[c] * ks * tot < cap - hold:
-                    new[c] = LOCK
+            elif sgn[c] * ks * tot < cap - ks * OPEN_FRACTION * eps:
+                new[c] = LOCK
         if (new[c] == OPEN) != (st == OPEN):
             n_oc += 1
         elif new[c] != st or nsgn[c] != sgn[c]:

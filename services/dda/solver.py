@@ -7,13 +7,16 @@ One sub-step of size h from the current geometry:
    block pair and contact point, whichever vertex-edge candidate the geometry picks);
 2. the system (K + c2 M) D = F + M (c1 v + c0 a) (Eq. 18 in Newmark form) plus the contact
    springs is solved, the contact states are re-judged by the open-close rules (joints), and
-   the solve repeats until no state changes; then the bonds are checked on that solution by
-   the extended Mohr-Coulomb criterion with tension cut-off, and if one breaks the
-   iteration goes on;
-3. if that takes more than the iteration limit, or a vertex moves more than
-   max_displacement_ratio times the block size, h is cut and the sub-step redone;
-   otherwise the step is accepted: a and v by Newmark, the vertices move (rigid rotation
-   exactly, strains linearly), stresses accumulate, and h grows back towards the largest.
+   the solve repeats until no contact opens or closes or starts to slide; then the bonds are
+   checked on that solution by the extended Mohr-Coulomb criterion with tension cut-off, and
+   if one breaks the iteration goes on;
+3. if that takes more than the iteration limit, a vertex moves more than
+   max_displacement_ratio times the block size, or a contact penetrates deeper than
+   max_penetration_ratio of the contact range, h is cut and the sub-step redone; at the
+   smallest step the run fails (StepFailed names the blocks), as it does when a vertex is
+   found inside another block. Otherwise the step is accepted: a and v by Newmark, the
+   vertices move (rigid rotation exactly, strains linearly), stresses accumulate, and h
+   grows back towards the largest.
 
 Time integration: Eq. 17 as the paper states it (Newmark beta1 = 1/2, beta2 = 1, Shi's
 scheme). Its numerical damping makes an impact lose energy as roughly exp(-pi omega h / 4),
@@ -21,7 +24,8 @@ omega the contact's frequency, so an impact's restitution depends on the step. W
 Params.restitution set, impacts are taken out of that: from the step in which a contact
 closes faster than an impact speed (|g| / omega, at least 1 mm/s) until it opens again or
 has been closed for two of its periods, the steps are Newmark's average acceleration
-(beta = 1/4, gamma = 1/2, no numerical damping) of at most 0.2 / omega, and a normal dashpot
+(beta = 1/4, gamma = 1/2, no numerical damping) of at most 0.05 / omega, ended where a
+contact of the impact is expected to close or open, and a normal dashpot
 c = 2 zeta sqrt(P m_c) on every closed contact (m_c the rigid-body mass a point impact there
 moves, joints.effective_mass; zeta from e, joints.damping_ratio) gives the restitution e
 whatever dt. Slower contacts (settling, resting, ringing) keep Shi's damped steps.
