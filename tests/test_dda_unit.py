@@ -164,22 +164,23 @@ def test_cli_settles_paper_scene(capsys):
 
 @pytest.mark.parametrize("sliding", [0, 3])
 def test_solver_paths_match_a_sparse_lu(sliding):
-    """Every linear solver of the kernel solves Eq. 20 of a 30-brick wall (with and without
-    the non-symmetric friction terms of sliding contacts) as scipy's sparse LU does, to 1e-9
-    relative: the direct block-profile LU of small models, BiCGSTAB under the profile LU of
-    this matrix and of an earlier one (a stale preconditioner, as reused from step to
-    step), and the block-Jacobi BiCGSTAB of large models."""
+    """Every linear solver of the kernel solves Eq. 20 of a 30-brick wall (locked and sliding
+    contacts; sliding friction is a load, so the matrix is symmetric positive definite) as
+    scipy's sparse LU does, to 1e-9 relative: the direct block-profile LDL^T of small models,
+    conjugate gradients under the profile LDL^T of this matrix and of an earlier one (a
+    stale preconditioner, as reused from step to step), and the block-Jacobi CG of large
+    models."""
     from services.dda import kernel
     from services.dda.assembly import assemble_bsr, solve_direct
-    from services.dda.profile_lu import bicgstab_lu, lu_factor
+    from services.dda.profile_lu import ldl_factor, pcg_lu
     from services.dda.testing import linear_system, model
 
     bricks = [box(c + 0.5 * (r % 2), 0.5 * r, c + 1 + 0.5 * (r % 2), 0.5 * (r + 1))
               for r in range(5) for c in range(6)]
     m = model([box(-2, -1, 9, 0), *bricks], [True] + [False] * 30, friction=0.4, dt_max=1e-3)
     m.advance(0.05)
-    args = linear_system(m, 1e-3, sliding)
-    ref = solve_direct(*args)
+    kd, gn, gs, ann, ass, asn, bv, be, midx, rhs = linear_system(m, 1e-3, sliding)
+    ref = solve_direct(kd, gn, gs, ann, ass, 0.0 * asn, bv, be, midx, rhs)
     scale = np.abs(ref).max()
     x0 = np.zeros_like(ref)
     no_fac = (np.zeros(0, np.int64),) * 4 + (np.zeros((0, 6, 6)),) * 3 + (np.zeros(1),)
@@ -189,15 +190,15 @@ def test_solver_paths_match_a_sparse_lu(sliding):
         pi[kernel.I_N_DIRECT] = n_direct
         pi[kernel.I_MAXKRYLOV] = kernel.MAX_KRYLOV
         stats = np.zeros(len(kernel.STAT_NAMES), np.int64)
-        x, _fac, _ok = kernel._solve(*args, x0, pi, stats, no_fac, False)
+        x, _fac, _ok = kernel._solve(kd, gn, gs, ann, ass, bv, be, midx, rhs, x0, pi, stats,
+                                     no_fac, False)
         assert np.abs(x - ref).max() <= 1e-9 * scale, (dense_limit, n_direct)
-    # a factorisation of a different matrix (a longer step, a third of the contacts sliding)
+    # a factorisation of a different matrix (a longer step, other contacts sliding)
     old = linear_system(m, 2e-3, 3 if not sliding else 0)
-    fac = lu_factor(*assemble_bsr(*old[:-1])[:3], 30)
-    data, indices, indptr, _diag = assemble_bsr(*args[:-1])
-    x, its, ok = bicgstab_lu(data, indices, indptr, fac, np.ascontiguousarray(args[-1]), x0,
-                             1e-11, 200)
-    assert ok and its < 30
+    fac = ldl_factor(*assemble_bsr(*old[:5], 0.0 * old[5], *old[6:9])[:3], 30)
+    data, indices, indptr, _diag = assemble_bsr(kd, gn, gs, ann, ass, 0.0 * asn, bv, be, midx)
+    x, its, ok = pcg_lu(data, indices, indptr, fac, np.ascontiguousarray(rhs), x0, 1e-11, 200)
+    assert ok and its < 40
     assert np.abs(x - ref).max() <= 1e-9 * scale
 
 

@@ -8,11 +8,13 @@ until no contact opens or closes; the bonds are checked on that solution; the st
 when the iteration does not settle or a vertex would move too far; then accelerations,
 velocities, vertices and stresses are updated.
 
-Linear solves (policy in `_solve`): up to DENSE_LIMIT unknowns the block-profile LU of
-every matrix (a direct solve); up to `n_direct` movable blocks BiCGSTAB preconditioned by
-a profile LU that is kept from solve to solve and rebuilt when BiCGSTAB under it needs more
-iterations than the factorisation's own work is worth (profile_lu); above, BiCGSTAB with
-the block-Jacobi preconditioner, falling back to the profile LU when it does not converge.
+Linear solves (policy in `_solve`): the system is symmetric positive definite (sliding
+friction is a right-hand side load, as in Shi's DDA). Up to DENSE_LIMIT unknowns the
+block-profile LDL^T of every matrix (a direct solve); up to `n_direct` movable blocks
+conjugate gradients preconditioned by a profile LDL^T that is kept from solve to solve and
+rebuilt when the iterations under it cost more than the factorisation's own work
+(profile_lu); above, conjugate gradients with the block-Jacobi preconditioner, falling back
+to the profile factors when it does not converge.
 
 Parameters come in two arrays (PF floats, PI ints, indices below); the state arrays are
 changed in place; the contact history, the last sub-step's contacts and the cached factors
@@ -59,7 +61,7 @@ from services.dda.joints import (
     take_history,
 )
 from services.dda.loads import _vertex_forces
-from services.dda.profile_lu import bicgstab_lu, jacobi_factor, lu_factor, lu_solve
+from services.dda.profile_lu import jacobi_factor, ldl_factor, lu_solve, pcg_lu
 
 # PF: float parameters.
 (F_KN, F_KS, F_MU, F_COH, F_TEN, F_DT_MAX, F_DT_MIN, F_ALLOWED, F_EPS, F_RNG, F_SIN_TOL,
@@ -167,41 +169,35 @@ def _normal_speed(gn, bv, be, v):
 
 
 @nb.njit(cache=True)
-def _sliding(asn):
-    for c in range(asn.shape[0]):
-        if asn[c] != 0.0:
-            return True
-    return False
-
-
-@nb.njit(cache=True)
-def _solve(kd, gn, gs, ann, ass, asn, bv, be, midx, rhs, x0, pi, stats, fac, fac_ok):
-    """D (nm, 6) of Eq. 20 (policy in the module docstring). Returns (D, fac, fac_ok)."""
+def _solve(kd, gn, gs, ann, ass, bv, be, midx, rhs, x0, pi, stats, fac, fac_ok):
+    """D (nm, 6) of Eq. 20, a symmetric positive definite system (policy in the module
+    docstring). Returns (D, fac, fac_ok)."""
     nm = kd.shape[0]
     if nm == 0:
         return np.zeros((0, 6)), fac, fac_ok
-    data, indices, indptr, _diag = assemble_bsr(kd, gn, gs, ann, ass, asn, bv, be, midx)
+    data, indices, indptr, _diag = assemble_bsr(kd, gn, gs, ann, ass, np.zeros(ann.shape[0]),
+                                                bv, be, midx)
     b = np.ascontiguousarray(rhs)
     if 6 * nm <= pi[I_DENSE_LIMIT]:  # small: factor every time, a direct solve
-        fac = lu_factor(data, indices, indptr, nm)
+        fac = ldl_factor(data, indices, indptr, nm)
         x = np.empty((nm, 6))
         lu_solve(fac, b, x)
         return x, fac, False
     if nm > pi[I_N_DIRECT]:
         jac = jacobi_factor(data, indices, indptr, nm)
-        x, its, ok = bicgstab_lu(data, indices, indptr, jac, b, x0, ITER_RTOL, pi[I_MAXKRYLOV])
+        x, its, ok = pcg_lu(data, indices, indptr, jac, b, x0, ITER_RTOL, pi[I_MAXKRYLOV])
         stats[S_KRYLOV] += its
         if ok:
             return x, fac, fac_ok
         fac_ok = False
     fresh = not fac_ok
     if fresh:
-        fac = lu_factor(data, indices, indptr, nm)
+        fac = ldl_factor(data, indices, indptr, nm)
         fac_ok = True
         stats[S_FACTORIZATIONS] += 1
     worth = max(fac[7][0], float(REFACTOR_ITERATIONS))
     maxit = pi[I_MAXKRYLOV] if fresh else np.int64(worth) + 1
-    x, its, ok = bicgstab_lu(data, indices, indptr, fac, b, x0, ITER_RTOL, maxit)
+    x, its, ok = pcg_lu(data, indices, indptr, fac, b, x0, ITER_RTOL, maxit)
     stats[S_KRYLOV] += its
     if ok:
         if its > 0.5 * worth:  # the factors have aged: rebuild them at the next solve
@@ -210,9 +206,9 @@ def _solve(kd, gn, gs, ann, ass, asn, bv, be, midx, rhs, x0, pi, stats, fac, fac
     if fresh:
         return x, fac, fac_ok
     # the old factors did not do: rebuild them from this matrix and solve again
-    fac = lu_factor(data, indices, indptr, nm)
+    fac = ldl_factor(data, indices, indptr, nm)
     stats[S_FACTORIZATIONS] += 1
-    x, its, ok = bicgstab_lu(data, indices, indptr, fac, b, x0, ITER_RTOL, pi[I_MAXKRYLOV])
+    x, its, ok = pcg_lu(data, indices, indptr, fac, b, x0, ITER_RTOL, pi[I_MAXKRYLOV])
     stats[S_KRYLOV] += its
     return x, fac, True
 
@@ -259,7 +255,6 @@ def _attempt(h, kd, rhs0, fo, io, gn, gs, dn, rn_damp, state0, ds0, sgn0, bond0,
         stats[S_ITERATIONS] += 1
         ann = np.zeros(m)
         ass = np.zeros(m)
-        asn = np.zeros(m)
         rn = np.zeros(m)
         rs = np.zeros(m)
         for c in range(m):
@@ -271,8 +266,10 @@ def _attempt(h, kd, rhs0, fo, io, gn, gs, dn, rn_damp, state0, ds0, sgn0, bond0,
                 ass[c] = ks
                 rs[c] = ks * ds0[c]
             elif st == SLIDE:
-                asn[c] = -sgn[c] * mu * kn
-                rs[c] = asn[c] * d0[c]
+                # Shi's sliding friction: mu N along the slip, N = P max(-d, 0) with the gap d
+                # of the last solve (the step's start in its first one), a load on the
+                # right-hand side, so the system stays symmetric
+                rs[c] = sgn[c] * mu * kn * max(-d[c], 0.0)
         rhs = rhs0.copy()
         contact_rhs(gn, gs, rn, rs, bv, be, midx, rhs)
         if it == 0:
@@ -281,8 +278,8 @@ def _attempt(h, kd, rhs0, fo, io, gn, gs, dn, rn_damp, state0, ds0, sgn0, bond0,
                 guess[k] = h * vel[mov[k]]
         else:
             guess = dm
-        dm, fac, fac_ok = _solve(kd, gn, gs, ann, ass, asn, bv, be, midx, rhs, guess, pi,
-                                 stats, fac, fac_ok)
+        dm, fac, fac_ok = _solve(kd, gn, gs, ann, ass, bv, be, midx, rhs, guess, pi, stats,
+                                 fac, fac_ok)
         d, dsi = contact_gaps(gn, gs, d0, dm, bv, be, midx)
         new, nsgn, n_oc, n_sh, n_start = judge_contacts(state, sgn, bond, d, dsi, ds0, kn, ks,
                                                         mu, pf[F_EPS])
