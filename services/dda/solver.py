@@ -39,16 +39,30 @@ a static relaxation, i.e. after the settling; see joints for the failure rules.
 from __future__ import annotations
 
 import math
-import pickle
 from dataclasses import dataclass
 
 import numpy as np
 
 from services.dda import kernel
 from services.dda.blocks import elastic_matrix
-from services.dda.contact import C_BE, C_BV, C_D0, C_ELL, C_L, C_NX, C_NY, C_PX, C_PY, C_T
+from services.dda.contact import (
+    C_BE,
+    C_BV,
+    C_D0,
+    C_EDG,
+    C_ELL,
+    C_L,
+    C_NX,
+    C_NY,
+    C_PX,
+    C_PY,
+    C_T,
+    C_VTX,
+    C_VV,
+)
 from services.dda.geometry import all_moments, convex_vertices
 from services.dda.joints import (
+    BOND_MODES,
     INTACT,
     LOCK,
     OPEN,
@@ -420,26 +434,93 @@ class DdaModel:
             return np.zeros((0, 2), np.int64)
         return np.unique(self.bond_blocks, axis=0)
 
-    # The state save() carries: arrays, scalars and a dict of arrays. The cached LU factors
-    # are not state: they are dropped at save and restore, so that a restored run solves
-    # exactly as the saved one went on to.
+    # The state save() carries: arrays, scalars and the last sub-step's contacts. The cached
+    # factors are not state: they are dropped at save and restore, so that a restored run
+    # solves exactly as the saved one went on to.
     _STATE = ("t", "h", "verts", "cen", "rot", "vel", "acc", "stress", *_HIST, "body_accel",
               "vertex_loads", "pressure", "bond_pending", "bond_blocks", "bond_point",
               "bond_length", "bond_gap", "bond_made_t", "bond_failed_t", "bond_mode",
               "_stats", "last")
+    # Arrays with one row per contact (the history) or per bond made: any count.
+    _BONDS = ("bond_blocks", "bond_point", "bond_length", "bond_gap", "bond_made_t",
+              "bond_failed_t", "bond_mode")
 
-    def save(self) -> bytes:
+    def save(self) -> dict:
+        """The whole state as a dict of arrays and scalars (copies), for rollback; the unit
+        packs it as data (services.protocol.state), never as a pickle."""
         self._fac_ok = False
-        state = {k: getattr(self, k) for k in self._STATE}
-        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
-
-    def restore(self, blob: bytes) -> None:
-        self._fac_ok = False
-        state = pickle.loads(blob)
+        out = {}
         for k in self._STATE:
-            v = state[k]
+            v = getattr(self, k)
             if isinstance(v, np.ndarray):
                 v = v.copy()
             elif isinstance(v, dict):
                 v = {a: (b.copy() if isinstance(b, np.ndarray) else b) for a, b in v.items()}
+            out[k] = v
+        return out
+
+    def restore(self, state: dict) -> None:
+        """Take over a state from `save()`, checked first (StateError naming the key) against
+        this model's layout: the same arrays, dtypes and block/vertex counts, finite values,
+        contact keys, block pairs, bond ids and indices inside the model, so that no restored
+        value can send the compiled kernels outside their arrays."""
+        from services.protocol.state import StateError, check_array, check_float, conform
+
+        if not isinstance(state, dict) or set(state) != set(self._STATE):
+            raise StateError(f"[model] expected the keys {sorted(self._STATE)}")
+        free = (*_HIST, *self._BONDS)
+        fixed = {k: getattr(self, k) for k in self._STATE if k not in (*free, "last")}
+        new = conform({k: state[k] for k in fixed}, fixed, "")
+        new["h"] = check_float(new["h"], "h", 0.0, self.p.dt_max)
+        if new["h"] <= 0.0:
+            raise StateError("[h] expected a positive sub-step")
+        if np.any(new["_stats"] < 0):
+            raise StateError("[_stats] expected counts >= 0")
+        nv, nb = self.verts.shape[0], self.nb
+        rows = {k: conform(state[k], getattr(self, k), k, free_length=(k,)) for k in free}
+        for group in (_HIST, self._BONDS):
+            n = rows[group[0]].shape[0]
+            for k in group:
+                if rows[k].shape[0] != n:
+                    raise StateError(f"[{k}] has {rows[k].shape[0]} rows; {group[0]} has {n}")
+        nbond = rows["bond_blocks"].shape[0]
+        if rows["hkey"].size:
+            key = rows["hkey"]
+            if key.min() < 0 or key.max() >= nv * nv or np.any(np.diff(key) <= 0):
+                raise StateError(f"[hkey] expected increasing contact keys in [0, {nv * nv})")
+            if rows["hpair"].min() < 0 or rows["hpair"].max() >= nb * nb:
+                raise StateError(f"[hpair] expected block-pair keys in [0, {nb * nb})")
+            if (np.any(rows["hstate"] < OPEN) or np.any(rows["hstate"] > LOCK)
+                    or np.any(np.abs(rows["hsgn"]) > 1)):
+                raise StateError("[hstate] expected contact states 0, 1, 2 and signs -1, 0, 1")
+            if rows["hbond"].min() < -1 or rows["hbond"].max() >= nbond:
+                raise StateError(f"[hbond] expected bond ids in [-1, {nbond})")
+        if nbond:
+            if rows["bond_blocks"].min() < 0 or rows["bond_blocks"].max() >= nb:
+                raise StateError(f"[bond_blocks] expected block indices in [0, {nb})")
+            if (rows["bond_mode"].min() < INTACT
+                    or rows["bond_mode"].max() >= len(BOND_MODES)):
+                raise StateError(f"[bond_mode] expected modes in [0, {len(BOND_MODES)})")
+        last = state["last"]
+        if not isinstance(last, dict):
+            raise StateError("[last] expected a map")
+        if last:
+            if set(last) != set(_LAST):
+                raise StateError(f"[last] expected the keys {sorted(_LAST)}")
+            fo = check_array(last["fo"], "last.fo", np.float64, (None, 8))
+            m = fo.shape[0]
+            io = check_array(last["io"], "last.io", np.int64, (m, 5))
+            one = {"state": np.int8, "sgn": np.int8, "gap": np.float64, "dsi": np.float64,
+                   "ds0": np.float64, "bond": np.int64, "bond_gap": np.float64}
+            last = {"fo": fo, "io": io, **{k: check_array(last[k], f"last.{k}", dt, (m,))
+                                           for k, dt in one.items()}}
+            if m and (io[:, [C_VTX, C_EDG]].min() < 0 or io[:, [C_VTX, C_EDG]].max() >= nv
+                      or io[:, [C_BV, C_BE]].min() < 0 or io[:, [C_BV, C_BE]].max() >= nb
+                      or io[:, C_VV].min() < -1 or io[:, C_VV].max() >= nv
+                      or last["bond"].min() < -1 or last["bond"].max() >= nbond
+                      or np.any(last["state"] < OPEN) or np.any(last["state"] > LOCK)):
+                raise StateError("[last] holds vertex, block, bond indices or states outside "
+                                 "the model")
+        self._fac_ok = False
+        for k, v in (*new.items(), *rows.items(), ("last", last)):
             setattr(self, k, v)

@@ -10,11 +10,17 @@ from pydantic import BaseModel, ConfigDict, Field
 class FluidSettings(BaseModel):
     """Fluid model choice; `auto` picks the cheapest model valid for the scene."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
     model: Literal["auto", "analytic", "sgn", "openfoam"] = Field("auto")
-    cell_size_m: float = Field(0.5, gt=0, description="grid spacing of the fluid model, m")
-    cfl: float = Field(0.4, gt=0, le=1.0, description="Courant number of the fluid model")
+    cell_size_m: float = Field(0.5, ge=1e-9, le=1e3,
+                               description="grid spacing of the fluid model, m")
+    cfl: float = Field(0.4, ge=1e-3, le=1.0, description="Courant number of the fluid model")
+    np: int = Field(
+        1, ge=1, le=4096,
+        description="cores of one OpenFOAM run (MPI ranks); `cosim sweep` reserves this many "
+        "workers for each OpenFOAM variant",
+    )
     proceed_outside_validity: bool = Field(
         False, description="run a model even where its validity envelope says it is not valid"
     )
@@ -23,8 +29,8 @@ class FluidSettings(BaseModel):
         "extend",
         description="seaward boundary of the SGN model: 'extend' the domain seaward of x = 0 so "
         "the whole wave is in it at t = 0, with an absorbing inlet; 'generate' the incident "
-        "wave (inlet_wave, Eq. 24-26) through the inlet and absorb reflected waves; only "
-        "'absorb'; or a reflecting 'wall'",
+        "wave (wave.theory) through the inlet and absorb reflected waves; only 'absorb'; or "
+        "a reflecting 'wall'",
     )
     inlet_zone_depths: float = Field(
         1.5, ge=0, le=50.0,
@@ -32,34 +38,25 @@ class FluidSettings(BaseModel):
         "(0: boundary condition only)",
     )
     inlet_zone_rate: float = Field(
-        20.0, gt=0, le=1000.0,
+        20.0, ge=1e-3, le=1000.0,
         description="relaxation rate at the inlet, in units of sqrt(g d) / zone length",
     )
     outlet: Literal["wall", "absorb"] = Field(
         "wall", description="shoreward end of the SGN domain when the scene has no caisson"
-    )
-    inlet_wave: Literal["scene", "sgn_exact"] = Field(
-        "scene",
-        description="profile fed through the inlet: the scene's wave.theory (Eq. 24-26 or "
-        "Grimshaw) or the exact SGN solitary wave",
-    )
-    initial_wave: Literal["sgn_exact", "scene"] = Field(
-        "sgn_exact",
-        description="profile of the part of the wave inside the domain at t = 0: the exact SGN "
-        "solitary wave (a steady solution of the model) or the scene's wave.theory",
     )
     dispersion: bool = Field(True, description="SGN dispersive terms (False: shallow water)")
     breaking: bool = Field(
         True, description="switch dispersion off locally where the wave front breaks"
     )
     breaking_gamma: float = Field(
-        0.6, gt=0, le=5.0,
+        0.6, ge=1e-3, le=5.0,
         description="breaking onset when |d eta/dt| > gamma sqrt(g h) (Kazolea et al. 2014)",
     )
     breaking_kappa: float = Field(
-        0.8, gt=0, le=10.0,
-        description="breaking onset when the crest exceeds kappa times the local still depth "
-        "(Tonelli & Petti 2009)",
+        0.8, ge=1e-3, le=10.0,
+        description="breaking onset where |u| / sqrt(g h) > kappa / (1 + kappa): the kinematic "
+        "form of a crest kappa times the local still depth (Tonelli & Petti 2009), which a "
+        "standing crest at a wall (u = 0) does not meet",
     )
     breaking_ramp_s: float | None = Field(
         None, ge=0, le=100.0,
@@ -76,9 +73,11 @@ class FluidSettings(BaseModel):
     )
     # --- openfoam (interFoam VOF) ---
     openfoam_cell_height_m: float | None = Field(
-        None, gt=0, description="vertical cell size of the OpenFOAM mesh, m (None: half of "
+        None, ge=1e-9, le=1e3,
+        description="vertical cell size of the OpenFOAM mesh, m (None: half of "
         "cell_size_m, which is the horizontal size)",
     )
     openfoam_case_dir: str = Field(
-        "", description="where the OpenFOAM case is written (empty: <output.dir>/openfoam-case)"
+        "", description="where the OpenFOAM case is written, relative to the run's output "
+        "folder (empty: openfoam-case); a folder there is replaced only if cosim made it"
     )
