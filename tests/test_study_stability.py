@@ -28,6 +28,9 @@ def _run(scene, duration):
 
 
 def _box_scene(gap, window, dda):
+    """A 1 m block `gap` above a fixed base, started as built (no settling: dda.settle_s = 0,
+    so the exact answers below hold from t = 0)."""
+    dda = {"settle_s": 0.0, **dda}
     base = dt.box(-5.0, -1.0, 5.0, 0.0)
     blk = dt.box(0.0, gap, 1.0, 1.0 + gap)
     sc = dt.scene([base, blk], [True, False], dda=dda, still_level=-10.0)

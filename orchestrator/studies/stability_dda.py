@@ -170,7 +170,12 @@ class DdaMonitor:
         s = scene.scenario.dda
         self.kn, self.ks = s.penalty_N_per_m, s.penalty_N_per_m * s.shear_penalty_ratio
         self.g = scene.water.gravity
-        self.pose = np.zeros((scene.n_blocks, 3))
+        # the pose the run starts from (after the unit's settling, if any): the reference of
+        # the potential energy and of the work
+        start = getattr(getattr(self.inner, "model", None), "pose", None)
+        self.pose = (np.asarray(start(), float).copy() if callable(start)
+                     else np.zeros((scene.n_blocks, 3)))
+        self.pose0 = self.pose.copy()
         self.work = 0.0
         return ports
 
@@ -205,7 +210,7 @@ class DdaMonitor:
         mv = self.moving
         ke = 0.5 * float(np.sum(self.mass[mv] * (v[mv, 0] ** 2 + v[mv, 1] ** 2))
                          + np.sum(self.inertia[mv] * v[mv, 2] ** 2))
-        pe = float(np.sum(self.mass[mv] * self.g * self.pose[mv, 1]))
+        pe = float(np.sum(self.mass[mv] * self.g * (self.pose - self.pose0)[mv, 1]))
         springs = float(np.sum(np.where(closed, normal**2 / (2 * self.kn)
                                         + shear**2 / (2 * self.ks), 0.0)))
         tr.t.append(t)
