@@ -116,9 +116,11 @@ def paper_scene(duration: float, shape: str) -> dict:
 
 
 def paper_run(cold: bool, repeats: int) -> dict:
-    """`cosim run` of the paper scenario with SGN, 30 s, as a whole process (start-up, set-up
-    and logging included): wall and CPU seconds of each repeat; cold runs get an empty numba
-    cache directory (every kernel compiled), warm ones the package's cache."""
+    """`cosim run scenarios/paper-caisson.toml --fluid sgn --set
+    fluid.proceed_outside_validity=true` (the reduced paper run, 30 s) as a whole process
+    (start-up, set-up and logging included): wall and CPU seconds of each repeat; cold runs
+    get an empty numba cache directory (every kernel compiled), warm ones the package's
+    cache."""
     walls, cpus = [], []
     for _ in range(repeats):
         with tempfile.TemporaryDirectory(prefix="dda-bench-") as tmp:
@@ -126,7 +128,8 @@ def paper_run(cold: bool, repeats: int) -> dict:
             if cold:
                 env["NUMBA_CACHE_DIR"] = str(Path(tmp) / "numba-cache")
             cmd = [str(ROOT / ".venv/bin/cosim"), "run", str(ROOT / "scenarios/paper-caisson.toml"),
-                   "--fluid", "sgn", "--no-progress", "--out", str(Path(tmp) / "run")]
+                   "--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true",
+                   "--no-progress", "--out", str(Path(tmp) / "run")]
             r0 = os.times()
             t0 = time.perf_counter()
             proc = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)

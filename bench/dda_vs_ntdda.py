@@ -277,6 +277,12 @@ def main() -> int:
                     help="override Params.n_direct (blocks up to which the profile LU is used)")
     ap.add_argument("--out", default=str(ROOT / "bench/results/dda_vs_ntdda.json"))
     args = ap.parse_args()
+    printed: list[str] = []
+
+    def say(text: str) -> None:
+        print(text, flush=True)
+        printed.append(text)
+
     sizes = [int(s) for s in args.sizes.split(",")]
     bad = [s for s in sizes if s not in WALLS]
     if bad:
@@ -301,8 +307,8 @@ def main() -> int:
                                    OPENCRITERIA, "plane": "stress"},
                     "walls": []}
     if exe is None:
-        print("no reference run: ntdda was not given (--ntdda PATH); our figures only")
-    print(f"{'blocks':>6} {'steps':>5} {'ours ms/step':>13} {'ntdda ms/step':>14} "
+        say("no reference run: ntdda was not given (--ntdda PATH); our figures only")
+    say(f"{'blocks':>6} {'steps':>5} {'ours ms/step':>13} {'ntdda ms/step':>14} "
           f"{'ours/ntdda':>10} {'it/step ours':>12} {'it/step ntdda':>13} {'disp RMS diff':>13} "
           f"{'(base shift off)':>16}")
     for n in sizes:
@@ -313,13 +319,17 @@ def main() -> int:
             folder = Path(tmp)
             if exe:
                 write_ntdda_case(folder, nx, ny, steps)
+            ref_error = None
             for _ in range(args.repeats):
-                if exe:
-                    ref = run_ntdda(exe, folder, timeout=3600)
-                    ref_runs.append(ref)
+                if exe and ref_error is None:
+                    try:
+                        ref = run_ntdda(exe, folder, timeout=3600)
+                        ref_runs.append(ref)
+                    except RuntimeError as exc:  # e.g. a build without -DFORTY=200 at 3241
+                        ref_error = str(exc)
                 ours = run_ours(nx, ny, steps, args.n_direct)
                 ours_runs.append(ours)
-                if exe:
+                if exe and ref_error is None:
                     ratios.append(ours["ms_per_step"] / ref["ms_per_step"])
         o = ours_runs[-1]
         row = {"blocks": o["blocks"], "nx": nx, "ny": ny, "steps": steps,
@@ -328,7 +338,10 @@ def main() -> int:
                "ours_iterations_per_step": o["iterations_per_step"], "ours_cuts": o["cuts"]}
         line = (f"{o['blocks']:6d} {steps:5d} "
                 f"{statistics.median(row['ours_ms_per_step']):13.4f} ")
-        if exe:
+        if exe and ref_error is not None:
+            row["ntdda_error"] = ref_error
+            line += f"{'ntdda failed: ' + ref_error[:60]:>14}"
+        elif exe:
             r = ref_runs[-1]
             row.update({
                 "ntdda_blocks": r["blocks"],
@@ -348,25 +361,27 @@ def main() -> int:
         else:
             line += (f"{'-':>14} {'-':>10} {o['iterations_per_step']:12.2f} {'-':>13} {'-':>13} "
                      f"{'-':>16}")
-        print(line, flush=True)
+        say(line)
         report["walls"].append(row)
     report["load_average_at_end"] = os.getloadavg()
-    if exe and len(report["walls"]) > 1:
-        b = np.array([w["blocks"] for w in report["walls"]], float)
+    compared = [w for w in report["walls"] if "ntdda_ms_per_step" in w]
+    if exe and len(compared) > 1:
+        b = np.array([w["blocks"] for w in compared], float)
         for who in ("ours", "ntdda"):
-            t = np.array([statistics.median(w[f"{who}_ms_per_step"]) for w in report["walls"]])
+            t = np.array([statistics.median(w[f"{who}_ms_per_step"]) for w in compared])
             report[f"{who}_growth_exponent"] = float(np.polyfit(np.log(b), np.log(t), 1)[0])
-        print(f"growth of the time per step with N: ours N^{report['ours_growth_exponent']:.2f},"
+        say(f"growth of the time per step with N: ours N^{report['ours_growth_exponent']:.2f},"
               f" ntdda N^{report['ntdda_growth_exponent']:.2f}")
-    print("ratios: ours / ntdda per step, median of the interleaved pairs; disp RMS diff: RMS "
+    say("ratios: ours / ntdda per step, median of the interleaved pairs; disp RMS diff: RMS "
           "of (ours - ntdda) over RMS of ntdda's brick displacements, then with the uniform "
           "settlement of ntdda's elastic, spring-held base taken off")
-    print(f"load average (1 min) {report['load_average_at_start'][0]:.2f} at start, "
+    say(f"load average (1 min) {report['load_average_at_start'][0]:.2f} at start, "
           f"{report['load_average_at_end'][0]:.2f} at end, {os.cpu_count()} cores")
     path = Path(args.out)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(report, indent=2))
-    print(f"wrote {path}")
+    path.with_suffix(".txt").write_text("\n".join(printed) + "\n")
+    print(f"wrote {path} and {path.with_suffix('.txt').name}")
     return 0
 
 

@@ -118,15 +118,17 @@ def full_run(scene, args) -> dict:
         fluid, dda = units(args.toy)
         log = McapLogger(Path(tmp) / "run.mcap", background=not args.inprocess_log)
         ch0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu0 = time.process_time()
         t_all = time.perf_counter()
         out = run_coupled(scene, fluid, dda, [log, win])
         t_end = time.perf_counter()
+        cpu = time.process_time() - cpu0
         t_all = t_end - t_all
         ch1 = resource.getrusage(resource.RUSAGE_CHILDREN)
         size = (Path(tmp) / "run.mcap").stat().st_size
     gc.callbacks.remove(on_gc)
     return {"gc_s": pauses[0], "out": out, "failure": out.failure, "win": win, "t_all": t_all,
-            "size": size,
+            "size": size, "cpu_s": cpu,
             "writer_cpu": (ch1.ru_utime + ch1.ru_stime) - (ch0.ru_utime + ch0.ru_stime),
             "loop_wall": win.t1 - win.t0, "n_loop": len(win.orch) - 1,
             "finish_s": t_end - win.t1}
@@ -143,7 +145,11 @@ def main() -> int:
                     help="interleaved repeats of run and bare loop; the fastest of each counts")
     ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "overhead.json"))
     args = ap.parse_args()
-    overrides = ['coupling.scheme="serial"', 'fluid.model="sgn"']
+    # the reduced paper run (`cosim run scenarios/paper-caisson.toml --fluid sgn --set
+    # fluid.proceed_outside_validity=true`): the wave runs up above the crest, outside SGN's
+    # stated validity, which this run accepts
+    overrides = ['coupling.scheme="serial"', 'fluid.model="sgn"',
+                 "fluid.proceed_outside_validity=true"]
     if args.duration is not None:
         overrides.append(f"coupling.duration_s={args.duration}")
     scene = load_scene(ROOT / "scenarios" / "paper-caisson.toml", overrides)
@@ -190,6 +196,9 @@ def main() -> int:
         "loop_wall_s_each_repeat": [r["loop_wall"] for r in fulls],
         "bare_wall_s_each_repeat": [b[0] for b in bares],
         "run_wall_s": t_all,
+        "run_wall_s_each_repeat": [r["t_all"] for r in fulls],
+        "run_cpu_s": best["cpu_s"],
+        "run_target_s": 5.0,
         "setup_and_start_s": t_all - loop_wall - best["finish_s"],
         "finish_s": best["finish_s"],
         "overhead_with_finish_share": (float(orch.sum()) + best["finish_s"]) / (
@@ -201,6 +210,10 @@ def main() -> int:
     }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(res, indent=2) + "\n")
+    each = ", ".join(f"{r['t_all']:.2f}" for r in fulls)
+    print(f"the run (SGN + DDA, {cs.duration_s:g} s simulated, set-up and settling included): "
+          f"{t_all:.2f} s wall, {best['cpu_s']:.2f} s CPU in this process (target: 5 s warm; "
+          f"each repeat {each} s)")
     print(f"{res['windows']} windows of {cs.window_s} s, {res['fluid']} + {res['dda']}, "
           f"MCAP writer {res['mcap_writer']} ({size / 1e6:.2f} MB)")
     print(f"wall per window       {per_window_wall_us:10.1f} us "
