@@ -209,11 +209,16 @@ def test_ctrl_c_finishes_the_log(tmp_path) -> None:
         [sys.executable, "-m", "orchestrator.cli", "run", SCEN, "--out", str(out),
          "--no-progress", "--set", "coupling.duration_s=60"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 60
-    # the log is written as run.mcap.partial and renamed to run.mcap once finished
-    while not (out / "run.mcap.partial").exists() and time.monotonic() < deadline:
+    deadline = time.monotonic() + 120
+    # the log is written as run.mcap.partial and renamed to run.mcap once finished; the
+    # writer process makes it (its 41-byte header) while the units set up, and writes the
+    # scene and the first windows once the run has started: wait for those, however long
+    # the set-up takes on a loaded machine (numba may load or compile, the DDA settles)
+    partial = out / "run.mcap.partial"
+    while time.monotonic() < deadline and not (partial.exists()
+                                               and partial.stat().st_size > 1000):
         time.sleep(0.1)
-    time.sleep(3.0)  # set-up (numba may compile) and some windows
+    time.sleep(1.0)  # some windows
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err.decode()
