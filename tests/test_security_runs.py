@@ -124,7 +124,9 @@ def test_two_orchestrators_second_refused_first_bit_for_bit(services, tmp_path, 
     assert np.abs(ra.pose).max() > 0  # the units moved: a comparison that can fail
 
 
-def _wait_for_windows(out: Path, proc, n_bytes: int = 1, timeout: float = 120) -> None:
+def _wait_for_windows(out: Path, proc, n_bytes: int = 1000, timeout: float = 120) -> None:
+    """Until the log holds more than the header the writer process puts in it while the units
+    set up (41 bytes): the scene and the first windows, i.e. the run has started."""
     t0 = time.monotonic()
     part = out / "run.mcap.partial"
     while not (part.exists() and part.stat().st_size >= n_bytes):
