@@ -183,16 +183,16 @@ def _run(args: argparse.Namespace, scene, out: Path, text: str) -> int:
             exc.reported = True  # type: ignore[attr-defined]
         raise
     summary = write_summary(outcome.wall_s)
-    for name, info in summary.get("units", {}).items():
-        if isinstance(info, dict) and info.get("warnings"):
-            print(f"cosim run: warning ({name}): {info['warnings']}", file=sys.stderr)
     st = outcome.status
-    if outcome.failure is not None:
+    if outcome.failure is not None:  # one line (a DDA failure carries its penalty advice)
         print(f"cosim run: failed: {outcome.failure}; {mcap_path} holds the {st.windows} "
               "completed windows", file=sys.stderr)
         return 1
     if summary is None:
         return 1
+    for name, info in summary.get("units", {}).items():  # also kept in summary.json
+        if isinstance(info, dict) and info.get("warnings"):
+            print(f"cosim run: warning ({name}): {info['warnings']}", file=sys.stderr)
     pk = summary.get("peak_force", {})
     print(f"{sc.meta.name}: {st.windows} windows ({summary['simulated_s']:.3g} s simulated) "
           f"in {outcome.wall_s:.2f} s wall, {sc.coupling.scheme} {sc.coupling.mode} coupling")
