@@ -58,11 +58,14 @@ def loose_pile(n: int, seed: int = 1):
     polys = []
     for k in range(n):
         r, c = divmod(k, per_row)
-        cx, cy = 0.6 + c * 1.15 + 0.1 * rng.random(), 0.3 + r * 0.56
+        # rows 0.7 m apart: a brick turned by 0.1 rad is 0.6 m tall, so none starts inside
+        # another (0.56 m let neighbouring rows overlap by up to 4 cm, which the contact
+        # check rightly refuses as a block inside another)
+        cx, cy = 0.6 + c * 1.15 + 0.1 * rng.random(), 0.35 + r * 0.7
         brick = rotated(box(-0.5, -0.25, 0.5, 0.25), rng.uniform(-0.1, 0.1))
         polys.append(brick + np.array([cx, cy]))
     width = per_row * 1.15 + 0.6
-    top = (n // per_row + 2) * 0.56 + 1.0
+    top = (n // per_row + 2) * 0.7 + 1.0
     bin_ = [box(-1.0, -1.0, width + 1.0, 0.0), box(-1.0, 0.0, 0.0, top),
             box(width, 0.0, width + 1.0, top)]
     return bin_ + polys, [True] * 3 + [False] * n
