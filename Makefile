@@ -19,6 +19,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	@echo "compiling the numba kernels (DDA, SGN) into their cache, once: about a minute"
 	@d=$$(mktemp -d) && $(BIN)/cosim run $(DEMO_SCENARIO) --fluid sgn --no-progress \
+	  --set fluid.proceed_outside_validity=true \
 	  --set coupling.duration_s=0.05 --set contact.cohesion_Pa=2e6 \
 	  --set contact.tensile_strength_Pa=0.7e6 --out $$d/warm-up > $$d/log 2>&1 \
 	  || { cat $$d/log; rm -rf $$d; exit 1; }; rm -rf $$d
@@ -28,7 +29,8 @@ venv: $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/cosim scene $(DEMO_SCENARIO) --plot $(DEMO_OUT)/scene.png
-	$(BIN)/cosim run $(DEMO_SCENARIO) --fluid sgn --out $(DEMO_OUT) --overwrite
+	$(BIN)/cosim run $(DEMO_SCENARIO) --fluid sgn --set fluid.proceed_outside_validity=true \
+	  --out $(DEMO_OUT) --overwrite
 	$(BIN)/cosim report $(DEMO_OUT)/run.mcap --out $(DEMO_OUT)/report
 	@echo
 	@echo "demo: scene drawing   $(DEMO_OUT)/scene.png"

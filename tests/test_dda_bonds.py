@@ -277,7 +277,8 @@ def test_bonds_logged_on_contacts_channel_and_summary(tmp_path):
 
     out = tmp_path / "run"
     assert main(["run", "scenarios/paper-caisson.toml", "--fluid", "sgn", "--out",
-                 str(out), "--set", "coupling.duration_s=0.05", *(
+                 str(out), "--set", "coupling.duration_s=0.05",
+                 "--set", "fluid.proceed_outside_validity=true", *(
                      a for kv in BONDED for a in ("--set", kv))]) == 0
     check_run_log(out / "run.mcap")
     import json

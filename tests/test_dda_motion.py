@@ -211,6 +211,7 @@ def test_too_soft_penalty_fails_the_coupled_run(tmp_path, capsys):
 
     code = main(["run", "scenarios/paper-caisson.toml", "--fluid", "sgn", "--out",
                  str(tmp_path / "run"), "--no-progress", "--set", "coupling.duration_s=1",
+                 "--set", "fluid.proceed_outside_validity=true",
                  "--set", "dda.penalty_N_per_m=3e7"])
     err = capsys.readouterr().err
     assert code != 0
