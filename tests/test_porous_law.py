@@ -65,6 +65,19 @@ def test_layer_velocity_against_an_independent_integration() -> None:
     assert layer_velocity(height, depth, G, a, b, m) == pytest.approx(ref, rel=1e-4)
 
 
+@pytest.mark.parametrize("b", [0.0, 5e-324, 1e-300, 1e-12])
+def test_layer_velocity_without_quadratic_drag(b: float) -> None:
+    """As b -> 0 the trapezoidal step's quadratic tends to a linear one: U_M is continuous
+    there (a subnormal B once gave 0/0 and a failed KC solve, found by the fuzz test), and
+    equals the purely linear layer's within 1e-9."""
+    height, depth, a, m = 6.0, 10.0, 2.2 / RHO, 2.76
+    linear = layer_velocity(height, depth, G, a, 0.0, m)
+    assert linear > 0
+    assert layer_velocity(height, depth, G, a, b, m) == pytest.approx(linear, rel=1e-9)
+    law = porous_law("van_gent", 0.49, 1.0, 1000.0, b, 0.34, 0.34, None, 6.0, 10.0, RHO, MU, G)
+    assert law.keulegan_carpenter > 0 and math.isfinite(law.keulegan_carpenter)
+
+
 def test_kc_from_the_velocity_in_the_layer() -> None:
     """KC = T_o U_M / (n D50) with U_M the layer's own largest superficial velocity: a fixed
     point of the law (B depends on KC); for the paper's layer it is 8.5, not the 90.7 of the

@@ -113,8 +113,9 @@ def layer_velocity(height: float, depth: float, g: float, a: float, b: float, m:
     c2 = 0.5 * dt * b
     for i in range(steps):
         rhs = m * u + dt * (0.5 * (force[i] + force[i + 1]) - 0.5 * a * u - 0.5 * b * u * abs(u))
-        s = (-c1 + math.sqrt(c1 * c1 + 4.0 * c2 * abs(rhs))) / (2.0 * c2) if c2 > 0 else (
-            abs(rhs) / c1)
+        # the positive root of c2 s^2 + c1 s = |rhs| in the form without cancellation (it
+        # holds for c2 -> 0 too, where the textbook form divides 0 by 0)
+        s = 2.0 * abs(rhs) / (c1 + math.sqrt(c1 * c1 + 4.0 * c2 * abs(rhs)))
         u = math.copysign(s, rhs)
         peak = max(peak, abs(u))
     return peak
