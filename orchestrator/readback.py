@@ -41,6 +41,7 @@ class RunData:
     windows: list[dict[str, Any]]  # /coupling/window messages
     contacts: list[dict[str, Any]]
     status: dict[str, Any] | None
+    overtopping: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # (n_w, 2) q, V
     counts: dict[str, int] = field(default_factory=dict)  # topic -> messages
     span_ns: tuple[int, int] = (0, 0)
     channels: dict[str, str] = field(default_factory=dict)  # topic -> schema name
@@ -302,6 +303,9 @@ def _arrays(p: Path, per, counts, times, raw: Raw) -> RunData:
         channels={c.topic: (raw.schemas[c.schema_id].name if c.schema_id in raw.schemas
                             else "-") for c in raw.channels.values()},
         problem=problem,
+        overtopping=np.array([[m["discharge_m3_s_per_m"], m["volume_m3_per_m"]]
+                              for m in per.get("/fluid/overtopping", [])[:n]],
+                             dtype=float).reshape(-1, 2),
     )
 
 

@@ -24,7 +24,7 @@ from orchestrator.errors import RunFailure, SignalError
 from orchestrator.guard import GuardedUnit
 from orchestrator.observers.base import Observer, RunInfo, RunStatus
 from orchestrator.record import WindowRecord
-from services.protocol.unit import ETA, POSE, PRESSURE, VELOCITY, Ports, Unit
+from services.protocol.unit import ETA, OVERTOPPING, POSE, PRESSURE, VELOCITY, Ports, Unit
 from services.scene.errors import ScenarioError
 from services.scene.model import Scene
 
@@ -274,6 +274,7 @@ def _run_coupled(scene, fluid, dda, observers, algorithm, scenario_text) -> RunO
                     residual_pressure=res.residual_pressure, converged=res.converged,
                     contacts=contacts,
                     wall={"fluid": fs, "dda": ds, "save_restore": fr + dr, "orchestrator": orch},
+                    overtopping=fo.get(OVERTOPPING),
                 )
                 t1 = time.perf_counter()
                 try:

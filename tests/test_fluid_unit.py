@@ -80,9 +80,24 @@ def test_outside_validity_refused_unless_proceed():
         FluidUnit("sgn").setup(sc)
     ok = _scene("paper-caisson", "fluid.proceed_outside_validity=true")
     assert FluidUnit("analytic").setup(ok).info["model"] == "analytic"
-    # the paper scene overtops the crest: SGN run anyway carries a warning in its info
+    # the paper scene overtops the crest onto the armour units and P6: SGN refuses it ...
+    with pytest.raises(ScenarioError) as err:
+        FluidUnit("sgn").setup(sc)
+    msg = str(err.value)
+    assert err.value.key == "fluid.model" and "overtops the caisson" in msg
+    assert "unit6" in msg and "P6" in msg
+    # ... and runs it when told to, with the neglect stated in its info
     info = FluidUnit("sgn").setup(ok).info
     assert "overtopping neglected" in info["warnings"]
+    # without units and gauges behind the wall the overtopping loads nothing the run reports:
+    # no overtopping refusal (the measured envelope still refuses it), the neglect a warning
+    from services.fluid.models.validity import assess
+
+    bare = _scene("paper-caisson", "armour.count=0", 'gauges.names=["P1", "P2", "P3", "P4", "P5"]',
+                  "gauges.x_over_caisson_height=[2.0, 11.0, 13.0, 14.0, 15.5]",
+                  "fluid.proceed_outside_validity=true")
+    assert not any("stand behind" in r for r in assess("sgn", bare).reasons)
+    assert "overtopping neglected" in FluidUnit("sgn").setup(bare).info["warnings"]
 
 
 def test_probe_pressure_layout():

@@ -11,6 +11,9 @@ from services.fluid.models.openfoam.environment import unavailable_reason
 from services.scene.errors import ScenarioError
 from services.scene.paths import MARKER, fresh_dir, inside, safe_name
 
+# SGN on the paper scene although it neglects the overtopping (its validity envelope
+# refuses the scene; these tests are not about the fluid)
+SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 SCEN = "scenarios/paper-caisson.toml"
 # SGN on the paper scene for speed: outside its measured envelope, so it must be asked for
 SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]

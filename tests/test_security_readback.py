@@ -21,6 +21,9 @@ from mcap.writer import Writer
 from orchestrator.cli import UserError, main
 from orchestrator.readback import read_run, scan
 
+# SGN on the paper scene although it neglects the overtopping (its validity envelope
+# refuses the scene; these tests are not about the fluid)
+SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = str(ROOT / "scenarios" / "paper-caisson.toml")
 # SGN on the paper scene for speed: outside its measured envelope, so it must be asked for

@@ -23,6 +23,9 @@ from orchestrator.cli import main
 from orchestrator.readback import read_run
 from orchestrator.testing import check_run_log
 
+# SGN on the paper scene although it neglects the overtopping (its validity envelope
+# refuses the scene; these tests are not about the fluid)
+SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
 SCEN = str(ROOT / "scenarios" / "paper-caisson.toml")

@@ -31,6 +31,9 @@ from services.protocol.codec import decode, encode
 from services.protocol.unit import UnitError
 from services.scene import load_scene
 
+# SGN on the paper scene although it neglects the overtopping (its validity envelope
+# refuses the scene; these tests are not about the fluid)
+SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
 SCEN = "scenarios/paper-caisson.toml"

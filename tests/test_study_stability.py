@@ -19,6 +19,10 @@ from services.dda import testing as dt
 from services.dda.unit import DdaUnit
 from services.scene.builder import load_scene
 
+# SGN on the paper scene although it neglects the overtopping (its validity envelope
+# refuses the scene; these tests are not about the fluid)
+SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
+
 
 def _run(scene, duration):
     mon = sd.DdaMonitor(DdaUnit())

@@ -15,6 +15,9 @@ import pytest
 from orchestrator.cli import main as cosim
 from orchestrator.studies.variants import expand, folder_name, parse_axis, split_values
 
+# SGN on the paper scene although it neglects the overtopping (its validity envelope
+# refuses the scene; these tests are not about the fluid)
+SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 SCENARIO = "scenarios/paper-caisson.toml"
 # SGN is outside its measured envelope on the paper scene; these sweeps use it for speed
 SGN_ANYWAY = ["--set", "fluid.proceed_outside_validity=true"]

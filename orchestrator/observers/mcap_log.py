@@ -298,6 +298,10 @@ class McapEncoder:
                     "failed_t": np.asarray(c["bond_failed_t"]).tolist(),
                     "mode": np.asarray(c["bond_mode"]).astype(int).tolist()}
             self._emit("/dda/contacts", t, msg)
+        if rec.overtopping is not None:
+            q, v = (float(x) for x in rec.overtopping)
+            self._emit("/fluid/overtopping", t, {"window": k, "t": t, "discharge_m3_s_per_m": q,
+                                                 "volume_m3_per_m": v})
         if k % self.blocks_every == 0:
             self._emit("/dda/blocks", t, self._blocks_json(t, rec.pose))
         w = rec.wall

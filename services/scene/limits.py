@@ -73,19 +73,41 @@ def _fluid_errors(sc) -> list[ScenarioError]:
             f"expected at most {MAX_FLUID_CELLS:.0e} (cell_size_m >= "
             f"{(x1 - x0) / MAX_FLUID_CELLS:.3g} m)"))
     if fs.model == "openfoam":
-        dy = fs.openfoam_cell_height_m or fs.cell_size_m / 2
-        top = w.depth_m + 2 * w.height_m
+        near, far = _foam_sizes(sc)
+        top = w.depth_m + 3 * w.height_m
+        blocks = 0.0  # width of the structure zone meshed at the near size
         if sc.caisson is not None:
             base = sc.mound.height_m if sc.mound is not None else 0.0
             top = max(top, 1.5 * (base + sc.caisson.height_m))
-        foam = sc.domain.length_m / fs.cell_size_m * top / dy
+            blocks = sc.caisson.width_m + 4 * sc.caisson.height_m
+        if sc.armour is not None and sc.armour.count > 0:
+            blocks += 2 * sc.armour.count * sc.armour.size_m
+        # the flume may run up to twice the domain shoreward (the outflow end)
+        foam = 2 * sc.domain.length_m * top / far**2 + blocks * top / near**2
         if foam > MAX_FOAM_CELLS:
             errs.append(ScenarioError(
-                "fluid.cell_size_m",
-                f"got {fs.cell_size_m:g} m (cells {dy:g} m high) over {sc.domain.length_m:g} "
-                f"x {top:.3g} m: about {_n(foam)} OpenFOAM cells; expected at most "
-                f"{MAX_FOAM_CELLS:.0e}"))
+                "fluid.openfoam_near_cell_m",
+                f"got cells of {near:.3g} m at the structure and {far:.3g} m in the far field "
+                f"over {sc.domain.length_m:g} x {top:.3g} m: about {_n(foam)} OpenFOAM cells; "
+                f"expected at most {MAX_FOAM_CELLS:.0e} (larger openfoam_near_cell_m / "
+                "openfoam_far_cell_m or a coarser fluid.resolution)"))
     return errs
+
+
+RESOLUTION_FACTOR = {"coarse": math.sqrt(2.0), "medium": 1.0, "fine": 1.0 / math.sqrt(2.0)}
+
+
+def _foam_sizes(sc) -> tuple[float, float]:
+    """(near, far) OpenFOAM cell sizes as services/fluid/models/openfoam/flume.cell_sizes
+    makes them, from the scenario alone (before the scene is built)."""
+    fs = sc.fluid
+    d = [sc.armour.size_m] if sc.armour is not None and sc.armour.count > 0 else []
+    if sc.caisson is not None:
+        d += [sc.caisson.width_m, sc.caisson.height_m]
+    base = min([sc.wave.height_m / 24.0] + [x / 8.0 for x in d])
+    near = fs.openfoam_near_cell_m or base * RESOLUTION_FACTOR[fs.resolution]
+    far = fs.openfoam_far_cell_m or 4.0 * near
+    return near, max(far, near)
 
 
 def _points(length: float, spacing: float) -> float:

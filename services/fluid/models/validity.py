@@ -23,7 +23,11 @@ amplitude: every model tends to the linear wave).
 Besides the measured features, what a model cannot represent at all: run-up on a beach (the
 analytic model), a moving wall for two-way coupling (analytic, openfoam), SGN's mild-slope
 assumption (bed slopes up to 1:1; an assumption, not a measurement), and overtopping
-(`check_overtopping`).
+(`check_overtopping`): the reduced models end at the caisson face and treat it as infinitely
+high, so where the estimated run-up on the wall (wall_run_up) exceeds the crest freeboard and
+armour units or gauges stand shoreward of the wall, whose loads and readings come from the
+overtopping water, they are refused; only the VOF model carries that water (laminar: no model
+here resolves turbulence).
 
 The grid a scene gives a model is matched to a measured one: the errors of the finest
 measured grid that is not finer than the scene's stand for it (SGN: fluid.cell_size_m / d;
@@ -77,6 +81,8 @@ class SceneFeatures:
     beach_slope: float | None  # S of the 1:S beach
     beach_breaking: bool | None  # by the laboratory onset
     two_way: bool
+    run_up_over_freeboard: float | None = None  # wall_run_up / Rc (inf when Rc <= 0)
+    shoreward_targets: tuple[str, ...] = ()  # armour units and gauges behind the wall
 
 
 def nonbreaking_limit(slope: float) -> float:
@@ -109,8 +115,20 @@ def features(scene: Scene) -> SceneFeatures:
     if beach is not None:
         slope = float(beach.slope)
         breaking = e > nonbreaking_limit(slope)
+    ratio = None
+    behind: tuple[str, ...] = ()
+    if scene.wall is not None:
+        rc = scene.wall.y_top - still
+        run_up = wall_run_up(scene) or 0.0
+        ratio = math.inf if rc <= 0 else run_up / rc
+        x_rear = scene.wall.x + scene.wall.width
+        behind = tuple(b.name for b in scene.blocks
+                       if b.kind == "armour" and float(b.centroid[0]) > x_rear)
+        behind += tuple(n for n, x in zip(scene.gauges.names, scene.gauges.x, strict=True)
+                        if x >= scene.wall.x)
     return SceneFeatures(e, scene.wall is not None, wall_st, fb, max_slope, beach is not None,
-                         slope, breaking, scene.scenario.coupling.mode == "two-way")
+                         slope, breaking, scene.scenario.coupling.mode == "two-way", ratio,
+                         behind)
 
 
 # ---- the measured errors ------------------------------------------------------------------
@@ -196,7 +214,10 @@ def signed_error(feature: str, config: str, x: float) -> float | None:
 
 
 def _openfoam_settings(scene: Scene) -> tuple[str | None, float]:
-    """(fluid.resolution if the OpenFOAM model of this checkout has it, cell height / d)."""
+    """(fluid.resolution if the OpenFOAM model of this checkout has it, cell height / d).
+    The OpenFOAM errors of envelope_table were measured on the earlier blockMesh flume (cell
+    height / d 0.04 and 0.02 named coarse and medium); the cut-cell mesh's resolutions are
+    matched to them by name until bench/envelopes.py is rerun on it."""
     fs = scene.scenario.fluid
     res = getattr(fs, "resolution", None)
     dy = getattr(fs, "openfoam_cell_height_m", None) or fs.cell_size_m / 2.0
@@ -336,21 +357,31 @@ def check_capabilities(c: Context) -> list[Finding]:
     return out
 
 
-# Overtopping: the reduced models end at the caisson face. The rule below keeps the freeboard
-# limits the models had (the wave overtops when Rc/H is low); the refusal for scenes whose
-# run-up exceeds the crest with blocks shoreward of the wall belongs here too.
+# Overtopping: the reduced models end at the caisson face. The freeboard limits the models had
+# (the wave overtops when Rc/H is low), and the refusal of scenes whose run-up exceeds the
+# crest with armour units or gauges shoreward of the wall.
 MIN_FREEBOARD_RATIO = {"analytic": 0.8, "sgn": 0.5}
 
 
 def check_overtopping(c: Context) -> list[Finding]:
     """What a model cannot carry over the crest (a capability, not a measurement)."""
     f = c.features
+    out = []
     limit = MIN_FREEBOARD_RATIO.get(c.model)
-    if limit is None or f.freeboard_ratio is None or f.freeboard_ratio >= limit:
-        return []
-    return [Finding("overtopping", False, f"the wave overtops the caisson (Rc/H = "
-                    f"{f.freeboard_ratio:.2f} < {limit}) and overtopping is not resolved",
-                    capability=True)]
+    if limit is not None and f.freeboard_ratio is not None and f.freeboard_ratio < limit:
+        out.append(Finding("overtopping", False, f"the wave overtops the caisson (Rc/H = "
+                           f"{f.freeboard_ratio:.2f} < {limit}) and overtopping is not "
+                           "resolved", capability=True))
+    if (c.model in MIN_FREEBOARD_RATIO and f.shoreward_targets
+            and f.run_up_over_freeboard is not None and f.run_up_over_freeboard > 1.0):
+        names = ", ".join(f.shoreward_targets)
+        out.append(Finding("overtopping onto the shoreward side", False,
+                           f"the wave runs up about {f.run_up_over_freeboard:.1f} times the "
+                           f"crest freeboard and overtops the caisson, and {names} stand behind "
+                           "it: their loads come from the overtopping water, which this model "
+                           "does not carry (it treats the wall as infinitely high)",
+                           capability=True))
+    return out
 
 
 # Every feature a scene is judged on, in the order advise lists them. A new rule (a feature
@@ -460,14 +491,26 @@ def warnings(model: str, scene: Scene) -> list[str]:
 # ---- cost -------------------------------------------------------------------------------
 
 def openfoam_grid(scene: Scene) -> tuple[int, float]:
-    """(cells, smallest cell size m) of the OpenFOAM mesh for this scene: the blockMesh
-    flume's uniform dx x dy cells (services/fluid/models/openfoam/case.py)."""
-    from services.fluid.models.openfoam.case import case_geometry
+    """(cells, smallest cell size m) of the OpenFOAM mesh for this scene, estimated without
+    meshing: the cut-cell mesher's rows and columns (services/fluid/models/openfoam/mesh.py)
+    times the fluid's share of the flume's box."""
+    from services.fluid.models.openfoam import mesh
+    from services.fluid.models.openfoam.fields import start_crest
+    from services.fluid.models.openfoam.flume import build_flume, cell_sizes
+    from services.fluid.models.solitary import wave_of
 
-    fs = scene.scenario.fluid
-    dx = fs.cell_size_m
-    dy = getattr(fs, "openfoam_cell_height_m", None) or dx / 2.0
-    return case_geometry(scene, dx, dy).n_cells, min(dx, dy)
+    sizes = cell_sizes(scene)
+    wave = wave_of(scene)
+    x_wall = scene.wall.x if scene.wall is not None else scene.domain[1]
+    x_start = max(wave.x0, start_crest(wave))
+    t_offset = (x_start - wave.x0) / wave.c
+    duration = scene.scenario.coupling.duration_s
+    fl = build_flume(scene, sizes, max(0.0, duration - t_offset),
+                     max(0.0, (x_wall - x_start) / wave.c))
+    x, _, _ = mesh._columns(fl)
+    y = mesh._rows(fl)
+    share = fl.fluid.area / ((fl.x_out - fl.x_in) * (fl.y_top - fl.y_bottom))
+    return round((len(x) - 1) * (len(y) - 1) * share), sizes.near
 
 
 def grid(model: str, scene: Scene) -> tuple[int, float]:

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from services.fluid.models.openfoam.case import CaseGeometry
+from services.fluid.models.openfoam.mesh import fraction_below
 from services.fluid.models.solitary import SolitaryWave
 
 
@@ -25,26 +25,15 @@ def start_crest(wave: SolitaryWave, tail: float = 1e-3) -> float:
     return wave.distance_to(tail)
 
 
-def cell_heights(centres: np.ndarray, g: CaseGeometry) -> np.ndarray:
-    """Vertical extent of each cell of the block mesh (uniform spacing per column)."""
-    x, y = centres[:, 0], centres[:, 1]
-    low = np.interp(np.clip(x, 0.0, g.x_wall), g.bottom[:, 0], g.bottom[:, 1])
-    h_low = (g.y_mid - low) / g.ny_low
-    h_high = (g.y_top - g.y_mid) / g.ny_high if g.ny_high else h_low
-    return np.where(y < g.y_mid, h_low, h_high)
-
-
-def wave_fields(centres: np.ndarray, heights: np.ndarray | CaseGeometry, wave: SolitaryWave,
+def wave_fields(centres: np.ndarray, cells: list[np.ndarray], wave: SolitaryWave,
                 still_level: float) -> tuple[np.ndarray, np.ndarray]:
-    """alpha (volume fraction of water) and U (n, 3) at t = 0 for cells with these centres
-    (n, 2 or 3) and vertical extents (n,), or the block mesh's CaseGeometry."""
+    """alpha (volume fraction of water, from the exact cut of each cell polygon by the
+    surface, linear across the cell) and U (n, 3) at t = 0: the theory's velocity at the cell
+    centre, or at the surface above it in a cut cell, zero in dry cells."""
     centres = np.asarray(centres, dtype=float)
     x, y = centres[:, 0], centres[:, 1]
-    h = cell_heights(centres, heights) if isinstance(heights, CaseGeometry) else np.asarray(
-        heights, dtype=float)
-    eta = np.asarray(wave.eta(x, 0.0))
-    surface = still_level + eta
-    alpha = np.clip((surface - (y - h / 2)) / h, 0.0, 1.0)
+    alpha = fraction_below(cells, lambda xs: still_level + wave.eta(xs, 0.0))
+    surface = still_level + np.asarray(wave.eta(x, 0.0))
     wet = alpha > 0
     bed = still_level - wave.d  # the flat bed the wave theory stands on
     above_bed = np.clip(np.minimum(y, surface) - bed, 0.0, None)
