@@ -75,7 +75,10 @@ def run_study(scenario: str | Path, out: Path, pool, windows=WINDOWS, modes=MODE
 
     axes = [Axis("coupling.mode", tuple(f'"{m}"' for m in modes)),
             Axis("coupling.window_s", tuple(repr(float(w)) for w in windows))]
-    base = ['fluid.model="sgn"', 'coupling.scheme="serial"', *(extra or [])]
+    # SGN: the study is about the coupling window, so the reduced model runs on the paper
+    # scene even though its measured envelope refuses that scene (overtopping, a/h 0.6)
+    base = ['fluid.model="sgn"', "fluid.proceed_outside_validity=true",
+            'coupling.scheme="serial"', *(extra or [])]
     res = run_sweep(scenario, expand(axes, base), out, pool, progress=progress,
                     meta={"study": "window"})
     sc = load_scenario(scenario, base)
