@@ -81,20 +81,21 @@ OPENFOAM_MISSING = unavailable_reason()
 
 
 @pytest.mark.slow
-@pytest.mark.skip(reason="the committed OpenFOAM errors were measured on the blockMesh flume "
-                  "that the cut-cell mesher replaced (fluid.resolution now selects the cut-cell "
-                  "mesh); rerun `bench/envelopes.py --only openfoam:coarse` on it, then this "
-                  "guard applies again")
 @pytest.mark.skipif(OPENFOAM_MISSING is not None and not os.environ.get("CI"),
                     reason=f"OpenFOAM: {OPENFOAM_MISSING}")
 @pytest.mark.parametrize("a", [0.2, 0.4])
 def test_fresh_openfoam_run_reproduces_the_committed_error(bench, committed, a):
-    """The same guard for OpenFOAM on its coarse mesh (blockMesh flume, dx = 0.2 h, dy =
-    0.04 h; about a minute of interFoam each): a change to the OpenFOAM model or its case
-    that moves its measured error fails here until bench/envelopes.py is re-run."""
+    """The same guard for OpenFOAM on its coarse mesh (fluid.resolution = coarse, the cut-cell
+    mesh; a few minutes of interFoam at a/h = 0.4): a change to the OpenFOAM model or its case
+    that moves its measured error fails here until bench/envelopes.py is re-run. A committed
+    point still from an earlier mesh (flagged previous_mesh in the JSON) is not a reference for
+    this checkout's mesh: skipped, saying so."""
     old = next(p for p in committed
                if p["config"] == "openfoam:coarse" and p["case"] == "wall"
                and p["a_over_h"] == a)
+    if old.get("previous_mesh"):
+        pytest.skip(f"the committed openfoam:coarse wall point at a/h = {a} is from "
+                    f"{old['previous_mesh']}")
     new = bench.wall_point(bench.configs()["openfoam:coarse"], a)
     for key in ("runup_error", "force_error"):
         assert abs(new[key] - old[key]) <= 0.1 * abs(old[key]), (key, new[key], old[key])

@@ -13,6 +13,7 @@ COMMITS = (
     "analytic:default: c115cf4",
     "openfoam:coarse: 9130f1c",
     "openfoam:coarse: c115cf4",
+    "openfoam:coarse: e520071",
     "openfoam:medium: 9091d50",
     "sgn:coarse: 6e260ca",
     "sgn:default: 6e260ca",
@@ -21,6 +22,7 @@ COMMITS = (
 OPENFOAM_MESHES = (
     "openfoam:coarse: blockMesh flume, dx = 0.2 h, dy = 0.04 h (openfoam code 07e2328)",
     "openfoam:coarse: blockMesh flume, dx = 0.2 h, dy = 0.04 h (openfoam code 502b88a)",
+    "openfoam:coarse: fluid.resolution = coarse (openfoam code eaa09f5)",
     "openfoam:medium: blockMesh flume, dx = 0.1 h, dy = 0.02 h (openfoam code 07e2328)",
 )
 CONFIGS = {
@@ -28,8 +30,8 @@ CONFIGS = {
     "sgn:coarse": ["fluid.cell_size_m=0.1"],
     "sgn:default": ["fluid.cell_size_m=0.05"],
     "sgn:fine": ["fluid.cell_size_m=0.025"],
-    "openfoam:coarse": ["fluid.cell_size_m=0.2", "fluid.openfoam_cell_height_m=0.04"],
-    "openfoam:medium": ["fluid.cell_size_m=0.1", "fluid.openfoam_cell_height_m=0.02"],
+    "openfoam:coarse": ['fluid.resolution="coarse"'],
+    "openfoam:medium": ['fluid.resolution="medium"'],
 }
 # feature -> "model:resolution" -> ((x, error), ...)
 ERRORS = {
@@ -82,7 +84,7 @@ ERRORS = {
             (0.45, -0.119544),
             (0.5, -0.155932),
         ),
-        "openfoam:coarse": ((0.1, 0.0529), (0.2, -0.018412), (0.3, -0.033633), (0.4, -0.06096)),
+        "openfoam:coarse": ((0.1, 0.0529), (0.2, -0.018412), (0.3, -0.033633), (0.4, -0.019781)),
         "openfoam:medium": ((0.2, -0.009876), (0.4, -0.028364)),
     },
     "wall_force": {
@@ -134,7 +136,7 @@ ERRORS = {
             (0.45, -0.033862),
             (0.5, -0.049529),
         ),
-        "openfoam:coarse": ((0.1, -0.105878), (0.2, -0.012352), (0.3, -0.017595), (0.4, -0.014223)),
+        "openfoam:coarse": ((0.1, -0.105878), (0.2, -0.012352), (0.3, -0.017595), (0.4, -0.013877)),
         "openfoam:medium": ((0.2, 0.011811), (0.4, -0.004815)),
     },
     "propagation_height": {
@@ -202,7 +204,7 @@ ERRORS = {
             (0.6, -0.104681),
             (0.7, -0.150974),
         ),
-        "openfoam:coarse": ((0.1, 0.041068), (0.2, -0.014461), (0.3, -0.026043), (0.4, -0.044269)),
+        "openfoam:coarse": ((0.1, 0.041068), (0.2, -0.014461), (0.3, -0.026043), (0.4, -0.020357)),
         "openfoam:medium": ((0.2, -0.008482), (0.4, -0.023647)),
     },
     "propagation_speed": {
@@ -270,7 +272,7 @@ ERRORS = {
             (0.6, -0.007573),
             (0.7, -0.010902),
         ),
-        "openfoam:coarse": ((0.1, -4.4e-05), (0.2, -0.001214), (0.3, 0.005586), (0.4, 0.003359)),
+        "openfoam:coarse": ((0.1, -4.4e-05), (0.2, -0.001214), (0.3, 0.005586), (0.4, 0.005632)),
         "openfoam:medium": ((0.2, 0.001487), (0.4, 0.004087)),
     },
     "beach_runup_nonbreaking": {
@@ -317,9 +319,19 @@ COST = {
         "points": 72,
     },
     "openfoam": {
-        "s_per_cell_step": 3.87794673301686e-06,
-        "s_per_cell_second": 0.0007790173658148785,
-        "courant_factor": 1.0260804295501509,
-        "points": 7,
+        "s_per_cell_step": 4.169435028589327e-06,
+        "s_per_cell_second": 0.0010017963801723679,
+        "courant_factor": 0.7232550629364196,
+        "points": 1,
     },
 }
+# OpenFOAM points measured on an earlier mesh than this checkout's (config, case, a/h or H/d,
+# mesh, commit): not re-measured yet
+PREVIOUS_MESH = (
+    ("openfoam:coarse", "beach", 0.3, "blockMesh flume, dx = 0.2 h, dy = 0.04 h", "9130f1c"),
+    ("openfoam:coarse", "wall", 0.1, "blockMesh flume, dx = 0.2 h, dy = 0.04 h", "c115cf4"),
+    ("openfoam:coarse", "wall", 0.2, "blockMesh flume, dx = 0.2 h, dy = 0.04 h", "c115cf4"),
+    ("openfoam:coarse", "wall", 0.3, "blockMesh flume, dx = 0.2 h, dy = 0.04 h", "c115cf4"),
+    ("openfoam:medium", "wall", 0.2, "blockMesh flume, dx = 0.1 h, dy = 0.02 h", "9091d50"),
+    ("openfoam:medium", "wall", 0.4, "blockMesh flume, dx = 0.1 h, dy = 0.02 h", "9091d50"),
+)

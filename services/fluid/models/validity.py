@@ -215,9 +215,10 @@ def signed_error(feature: str, config: str, x: float) -> float | None:
 
 def _openfoam_settings(scene: Scene) -> tuple[str | None, float]:
     """(fluid.resolution if the OpenFOAM model of this checkout has it, cell height / d).
-    The OpenFOAM errors of envelope_table were measured on the earlier blockMesh flume (cell
-    height / d 0.04 and 0.02 named coarse and medium); the cut-cell mesh's resolutions are
-    matched to them by name until bench/envelopes.py is rerun on it."""
+    Most OpenFOAM errors of envelope_table were measured on the earlier blockMesh flume (cell
+    height / d 0.04 and 0.02 named coarse and medium; envelope_table.PREVIOUS_MESH lists
+    them, the coarse wall point at a/h = 0.4 is the cut-cell mesh's): the cut-cell mesh's
+    resolutions are matched to them by name until bench/envelopes.py has rerun them all."""
     fs = scene.scenario.fluid
     res = getattr(fs, "resolution", None)
     dy = getattr(fs, "openfoam_cell_height_m", None) or fs.cell_size_m / 2.0
