@@ -24,14 +24,29 @@ No method but the constructor lets an exception escape: pythonfmu 0.7's native l
 Python exception, releases the instance's objects and releases them again at
 fmi2FreeInstance (a double free). A failure is kept as `last_error`, logged, and makes the
 next doStep return fmi2Discard (pythonfmu's status for a step that returns False).
+
+Exit: pythonfmu 0.7's native library keeps a static std::shared_ptr (its interpreter state)
+that it also resets from an ELF destructor (onLibraryUnload -> finalizePythonInterpreter).
+When the library is still loaded at process exit (the first copy loaded in a process stays:
+glibc never unloads it, it defines STB_GNU_UNIQUE symbols), exit() runs the shared_ptr's
+destructor first (a __cxa_atexit handler) and _dl_fini the ELF destructor afterwards, which
+then releases the already freed control block: a write into a freed 128-byte heap chunk
+(valgrind: "Invalid read ... in finalizePythonInterpreter, inside a block of size 128
+free'd by __run_exit_handlers"), seen as glibc's "corrupted double-linked list" abort at
+exit. In a Python host the slave calls finalizePythonInterpreter itself from Python's
+atexit, while the shared_ptr is alive: the later calls then find it empty (release_at_exit).
 """
 
 from __future__ import annotations
 
+import atexit
 import base64
 import contextlib
+import ctypes
 import importlib
 import json
+import os
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -63,6 +78,68 @@ def describing() -> Iterator[None]:
         yield
     finally:
         _DESCRIBING = False
+
+
+_RTLD_DI_LINKMAP = 2
+_AT_EXIT: set[bytes] = set()  # the dynamic loader's names of the pythonfmu libraries seen
+
+
+class _LinkMap(ctypes.Structure):
+    _fields_ = [("l_addr", ctypes.c_void_p), ("l_name", ctypes.c_char_p)]
+
+
+def _libdl() -> ctypes.CDLL:
+    libdl = ctypes.CDLL(None)
+    libdl.dlopen.argtypes, libdl.dlopen.restype = [ctypes.c_char_p, ctypes.c_int], ctypes.c_void_p
+    libdl.dlclose.argtypes, libdl.dlclose.restype = [ctypes.c_void_p], ctypes.c_int
+    libdl.dlsym.argtypes, libdl.dlsym.restype = [ctypes.c_void_p, ctypes.c_char_p], ctypes.c_void_p
+    libdl.dlinfo.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p]
+    return libdl
+
+
+def _loaded(libdl: ctypes.CDLL, name: bytes) -> int | None:
+    """A handle (one more reference) on `name` if it is loaded, without loading it."""
+    return libdl.dlopen(name, os.RTLD_NOW | os.RTLD_NOLOAD) or None
+
+
+def _release_at_exit() -> None:
+    """Reset each still-loaded pythonfmu library's interpreter state while Python runs, so
+    its exit-time destructors find it empty (the double release the module docstring
+    describes). Libraries unloaded earlier (fmi2FreeInstance + dlclose) ran it themselves."""
+    libdl = _libdl()
+    for name in sorted(_AT_EXIT):
+        handle = _loaded(libdl, name)
+        if handle is None:
+            continue
+        fn = libdl.dlsym(handle, b"finalizePythonInterpreter")
+        if fn:
+            ctypes.CFUNCTYPE(None)(fn)()
+        libdl.dlclose(handle)
+
+
+def release_at_exit(resources: str | os.PathLike) -> None:
+    """Have `_release_at_exit` handle the FMU library beside `resources` (its binaries/).
+
+    Only in a Python host (sys.orig_argv set by python's own main): there the interpreter
+    was not started by pythonfmu, so finalizePythonInterpreter only joins an idle thread.
+    In a host where pythonfmu called Py_Initialize, resetting the state would finalise
+    Python, so nothing is done there."""
+    if not sys.platform.startswith("linux") or not sys.orig_argv:
+        return
+    binaries = Path(resources).resolve().parent / "binaries"
+    if not binaries.is_dir():
+        return
+    libdl = _libdl()
+    for so in sorted(binaries.rglob("*.so")):
+        handle = _loaded(libdl, str(so).encode())
+        if handle is None:
+            continue
+        lm = ctypes.POINTER(_LinkMap)()
+        if libdl.dlinfo(ctypes.c_void_p(handle), _RTLD_DI_LINKMAP, ctypes.byref(lm)) == 0:
+            if not _AT_EXIT:
+                atexit.register(_release_at_exit)
+            _AT_EXIT.add(lm.contents.l_name)  # the name it was loaded by: found after rmtree
+        libdl.dlclose(handle)
 
 
 def make_unit(spec: dict[str, Any]):
@@ -145,6 +222,7 @@ class UnitSlave(Fmi2Slave):
                 ))
         self.unit = None
         if not _DESCRIBING:
+            release_at_exit(res)
             self._build_unit(res)
 
     def _build_unit(self, res: Path) -> None:

@@ -6,7 +6,8 @@ References: the FMI 2.0.4 standard (modelDescription schema and sections 2.2.8 M
 - t = 0 outputs: a master reads outputs after fmi2ExitInitializationMode; they must be the
   unit's own initial outputs (the fluid's pressures at rest on the probes), not zeros.
 - ModelStructure: no output depends on an input at the same communication point.
-- teardown: ten simulate_fmu runs of each FMU in fresh processes exit 0.
+- teardown: ten simulate_fmu runs of each FMU in fresh processes exit 0 (pythonfmu 0.7's
+  exit-time double release of its interpreter state is undone by the slave, fmus/slave_base.py).
 - several instances of one FMU in one process (canBeInstantiatedOnlyOncePerProcess=false:
   pythonfmu 0.7 released the slave module's globals at each instantiation, fmus/build.py).
 - self-contained: the FMU runs in a Python that cannot import this checkout.
@@ -142,11 +143,24 @@ TWO = """
         c.set("pressure", p); c.step(0.01 * k, 0.01)
     assert np.array_equal(c.get("pose"), b.get("pose"))
     b.stop(); c.stop()
+    import fmus.slave_base as base   # the FMU's own copy (first on sys.path)
+    # the exit hook knows every library copy (one per extracted FMU), the still-loaded first
+    assert len(base._AT_EXIT) == 3, base._AT_EXIT
     print("OK")
 """
 
 
 def test_instances_of_one_fmu_coexist_in_a_process(fmus) -> None:
+    """Two, then three instances of the DDA FMU in one process step alike and the process
+    exits 0.
+
+    History: this process printed OK and then aborted at exit ("corrupted double-linked
+    list") once in five `make test` runs. Cause: pythonfmu 0.7.0's library (the first copy
+    loaded stays loaded until exit) has its static std::shared_ptr<PyState> destroyed by
+    exit()'s __cxa_atexit handlers, then its ELF destructor assigns nullptr to it again and
+    releases the freed 128-byte control block (valgrind: "Invalid read of size 4 at
+    finalizePythonInterpreter ... 8 bytes inside a block of size 128 free'd" by
+    __run_exit_handlers). fmus/slave_base.py resets that state from Python's atexit."""
     proc = _python(TWO, str(fmus["dda"]), str(ROOT / "tests"))
     assert proc.returncode == 0 and "OK" in proc.stdout, proc.stderr[-2000:]
 
