@@ -112,7 +112,8 @@ def test_unit_ports_and_pose():
     assert np.all(pose[fixed] == 0.0)
     assert np.all(pose[~fixed, 1] < 0.0)  # everything movable settles onto its support
     cs = u.contact_state()
-    assert set(cs) == {"points", "blocks", "normal_force", "shear_force", "state"}
+    assert {"points", "blocks", "normal_force", "shear_force", "state", "bond"} <= set(cs)
+    assert all(isinstance(v, np.ndarray) for v in cs.values())
     assert cs["points"].shape == (cs["state"].size, 2)
     assert len(u.vertices()) == sc.n_blocks
     u.close()
@@ -161,37 +162,44 @@ def test_cli_settles_paper_scene(capsys):
     assert main(["dda", "scenarios/paper-caisson.toml", "--duration", "-1"]) == 2
 
 
-def test_block_sparse_solver_matches_direct():
-    """The block-sparse BiCGSTAB path (large N) and the dense LU solve the same Eq. 20 system
-    as a sparse LU, to 1e-9 relative, with friction (non-symmetric) terms present."""
-    import services.dda.assembly as asm
-    from services.dda.testing import model
+@pytest.mark.parametrize("sliding", [0, 3])
+def test_solver_paths_match_a_sparse_lu(sliding):
+    """Every linear solver of the kernel solves Eq. 20 of a 30-brick wall (locked and sliding
+    contacts; sliding friction is a load, so the matrix is symmetric positive definite) as
+    scipy's sparse LU does, to 1e-9 relative: the direct block-profile LDL^T of small models,
+    conjugate gradients under the profile LDL^T of this matrix and of an earlier one (a
+    stale preconditioner, as reused from step to step), and the block-Jacobi CG of large
+    models."""
+    from services.dda import kernel
+    from services.dda.assembly import assemble_bsr, solve_direct
+    from services.dda.profile_lu import ldl_factor, pcg_lu
+    from services.dda.testing import linear_system, model
 
     bricks = [box(c + 0.5 * (r % 2), 0.5 * r, c + 1 + 0.5 * (r % 2), 0.5 * (r + 1))
               for r in range(5) for c in range(6)]
     m = model([box(-2, -1, 9, 0), *bricks], [True] + [False] * 30, friction=0.4, dt_max=1e-3)
-    seen = []
-    orig = asm.solve
-
-    def spy(*args, **kw):
-        seen.append(args)
-        return orig(*args, **kw)
-
-    asm.solve = spy
-    try:
-        m.advance(0.05)
-    finally:
-        asm.solve = orig
-    assert 6 * 30 > asm.DENSE_LIMIT
-    # a system with sliding (non-symmetric) contacts if the settling produced one
-    with_friction = [a for a in seen if np.any(a[5] != 0.0)]
-    args = with_friction[-1] if with_friction else seen[-1]
-    ref = asm.solve_direct(*args)
-    it = asm._iterative(*args, x0=None)
-    dense = np.linalg.solve(asm.assemble_dense(*args[:-1]), args[-1].reshape(-1))
+    m.advance(0.05)
+    kd, gn, gs, ann, ass, asn, bv, be, midx, rhs = linear_system(m, 1e-3, sliding)
+    ref = solve_direct(kd, gn, gs, ann, ass, 0.0 * asn, bv, be, midx, rhs)
     scale = np.abs(ref).max()
-    assert np.abs(it - ref).max() <= 1e-9 * scale
-    assert np.abs(dense.reshape(-1, 6) - ref).max() <= 1e-9 * scale
+    x0 = np.zeros_like(ref)
+    no_fac = (np.zeros(0, np.int64),) * 4 + (np.zeros((0, 6, 6)),) * 3 + (np.zeros(1),)
+    for dense_limit, n_direct in ((10**6, 10**6), (0, 10**6), (0, 0)):
+        pi = np.zeros(kernel.N_PI, np.int64)
+        pi[kernel.I_DENSE_LIMIT] = dense_limit
+        pi[kernel.I_N_DIRECT] = n_direct
+        pi[kernel.I_MAXKRYLOV] = kernel.MAX_KRYLOV
+        stats = np.zeros(len(kernel.STAT_NAMES), np.int64)
+        x, _fac, _ok = kernel._solve(kd, gn, gs, ann, ass, bv, be, midx, rhs, x0, pi, stats,
+                                     no_fac, False)
+        assert np.abs(x - ref).max() <= 1e-9 * scale, (dense_limit, n_direct)
+    # a factorisation of a different matrix (a longer step, other contacts sliding)
+    old = linear_system(m, 2e-3, 3 if not sliding else 0)
+    fac = ldl_factor(*assemble_bsr(*old[:5], 0.0 * old[5], *old[6:9])[:3], 30)
+    data, indices, indptr, _diag = assemble_bsr(kd, gn, gs, ann, ass, 0.0 * asn, bv, be, midx)
+    x, its, ok = pcg_lu(data, indices, indptr, fac, np.ascontiguousarray(rhs), x0, 1e-11, 200)
+    assert ok and its < 40
+    assert np.abs(x - ref).max() <= 1e-9 * scale
 
 
 def test_settle_then_paper_scene_stays_put():
