@@ -115,7 +115,11 @@ def test_ten_fresh_processes_of_each_fmu_exit_cleanly(fmus, tmp_path) -> None:
     aborted at process exit ("corrupted double-linked list", detected in libgfortran's exit
     handler) in 3 to 13 of 16 runs; it needed the SGN outputs computed inside the FMU and a
     terminate/free after them, and PYTHONMALLOC=debug and NUMBA_BOUNDSCHECK=1 found nothing.
-    With the current SGN code: 0 of 20 in two runs of this test, 0 of 6 of the same driver."""
+    With the current SGN code: 0 of 20 in two runs of this test, 0 of 6 of the same driver.
+    That abort fits pythonfmu 0.7.0's exit-time double release of its PyState (see
+    test_instances_of_one_fmu_coexist_in_a_process; numpy's bundled libgfortran, loaded
+    before the FMU library, is finalised after it and frees next): with the slave's exit hook
+    0 of 20 runs of each FMU with this driver."""
     failures = []
     for kind, sig in (("dda", "pose"), ("fluid", "pressure")):
         for k in range(10):
@@ -160,7 +164,11 @@ def test_instances_of_one_fmu_coexist_in_a_process(fmus) -> None:
     exit()'s __cxa_atexit handlers, then its ELF destructor assigns nullptr to it again and
     releases the freed 128-byte control block (valgrind: "Invalid read of size 4 at
     finalizePythonInterpreter ... 8 bytes inside a block of size 128 free'd" by
-    __run_exit_handlers). fmus/slave_base.py resets that state from Python's atexit."""
+    __run_exit_handlers). fmus/slave_base.py resets that state from Python's atexit.
+    Measured (this script, `python -c TWO BreakwaterDda.fmu tests` from the checkout, fresh
+    processes, 2 shared cores): before the fix 0 aborts in 19 runs at normal load (the abort
+    is rare; valgrind sees the invalid access in every run, bench/fmu_exit_heap.py: 1 -> 0);
+    with it 0 aborts in 30 runs, and 0 of 20 + 0 of 20 for the ten-processes driver below."""
     proc = _python(TWO, str(fmus["dda"]), str(ROOT / "tests"))
     assert proc.returncode == 0 and "OK" in proc.stdout, proc.stderr[-2000:]
 
