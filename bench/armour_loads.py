@@ -25,20 +25,9 @@ import numpy as np
 
 from services.fluid.models.openfoam.flume import build_flume, cell_sizes
 from services.fluid.models.openfoam.mesh import read_polymesh
-from services.fluid.models.openfoam.probes import ProbeFile
+from services.fluid.models.openfoam.probes import ProbeFile, read_force_dat
 from services.fluid.models.openfoam.sampling import ProbeSampling
 from services.scene import load_scene
-
-
-def _forces(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    t, f = [], []
-    for line in path.read_text().splitlines():
-        if not line.strip() or line.startswith("#"):
-            continue
-        v = [float(s) for s in line.replace("(", " ").replace(")", " ").split()]
-        t.append(v[0])
-        f.append(v[4:6])  # pressure force x, y
-    return np.array(t), np.array(f)
 
 
 def _jet(case: Path, meta: dict, scene, samp, times, P, A) -> dict:
@@ -176,7 +165,8 @@ def main() -> None:
               f"free sliding block {u['sliding_block_m'] * 100:+.1f} cm")
         fpath = pp / f"forces_{b.name}" / "0" / "force.dat"
         if fpath.exists():
-            tf, ff = _forces(fpath)
+            tf, ff = read_force_dat(fpath)
+            ff = ff[:, :2]  # pressure force x, y
             # the wetted edges only, as OpenFOAM integrates the patch (air column kept)
             air = 1.0 * g * (flume.y_top - pr.points[sel, 1])
             cmp = []

@@ -1,4 +1,5 @@
-"""Read OpenFOAM probe files while the solver writes them (one flushed line per sample)."""
+"""Read OpenFOAM probe files while the solver writes them (one flushed line per sample), and
+the forces function object's force.dat once written."""
 
 from __future__ import annotations
 
@@ -58,3 +59,16 @@ class ProbeFile:
         t0, t1 = self.times[j], self.times[i]
         w = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
         return (1 - w) * self.rows[j] + w * self.rows[i]
+
+
+def read_force_dat(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(times, pressure force (n, 3)) from a forces function object's force.dat, whose rows
+    are time, then total, pressure and viscous forces as "(x y z)" each."""
+    times, rows = [], []
+    for line in Path(path).read_text().splitlines():
+        if not line.strip() or line.startswith("#"):
+            continue
+        nums = [float(v) for v in line.replace("(", " ").replace(")", " ").split()]
+        times.append(nums[0])
+        rows.append(nums[4:7])
+    return np.array(times), np.array(rows).reshape(-1, 3)

@@ -34,7 +34,7 @@ from services.fluid.models.openfoam.environment import foam_env, unavailable_rea
 from services.fluid.models.openfoam.fields import start_crest, wave_fields
 from services.fluid.models.openfoam.flume import CellSizes, build_flume
 from services.fluid.models.openfoam.mesh import MeshError, mesh_flume
-from services.fluid.models.openfoam.probes import ProbeFile
+from services.fluid.models.openfoam.probes import ProbeFile, read_force_dat
 from services.fluid.models.openfoam.sampling import ProbeSampling
 from services.fluid.models.solitary import wave_of
 from services.scene.model import Scene
@@ -304,15 +304,8 @@ class OpenFoamRun:
     def patch_force(self, patch: str) -> tuple[np.ndarray, np.ndarray]:
         """(times, pressure force (n, 3)) on a patch from OpenFOAM's forces function object,
         N per m (the mesh is 1 m deep), gauge: the still-air pressure is not removed."""
-        path = self.case / "postProcessing" / f"forces_{patch}" / "0" / "force.dat"
-        times, rows = [], []
-        for line in path.read_text().splitlines():
-            if not line.strip() or line.startswith("#"):
-                continue
-            nums = [float(v) for v in line.replace("(", " ").replace(")", " ").split()]
-            times.append(nums[0])
-            rows.append(nums[4:7])  # total (3), pressure (3), viscous (3)
-        return np.array(times), np.array(rows).reshape(-1, 3)
+        return read_force_dat(self.case / "postProcessing" / f"forces_{patch}" / "0" /
+                              "force.dat")
 
     def close(self) -> None:
         proc = self._proc
