@@ -26,7 +26,6 @@ import os
 import re
 import shlex
 import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -34,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from ports import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 COMPOSE = ROOT / "docker-compose.yml"
@@ -149,7 +149,7 @@ def test_units_bind_all_interfaces_only_with_curve_keys(tmp_path) -> None:
         assert {f"{keys}/server.key_secret", f"{keys}/authorized_clients/client.key"} <= targets
         bind = s["command"][s["command"].index("--bind") + 1]
         assert bind.startswith("tcp://0.0.0.0:")
-        port = _free_port()  # refused before it binds; a free port all the same
+        port = free_port()  # refused before it binds; a free port all the same
         cmd = [sys.executable if a == "python" else a for a in s["command"]]
         cmd[cmd.index(bind)] = f"tcp://0.0.0.0:{port}"
         env = {**image["env"], "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
@@ -176,12 +176,6 @@ def dockerfile(path: Path) -> dict:
     return out
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 class Engine:
     """What the Docker engine would do for this compose file, on this machine."""
 
@@ -190,7 +184,7 @@ class Engine:
         self.tmp = tmp
         self.uid, self.gid = uid, gid
         self.python, self.pythonpath = python, pythonpath
-        self.ports = {5555: _free_port(), 5556: _free_port()}
+        self.ports = {5555: free_port(), 5556: free_port()}
         self.app = tmp / "app"  # the images' WORKDIR: what they COPY, plus the ./out mount
         self.app.mkdir()
         for name in ("scenarios", "docker", "services", "orchestrator", "fmus"):

@@ -19,6 +19,7 @@ import json
 
 import numpy as np
 import pytest
+from ports import free_port
 
 from orchestrator.cli import main
 from orchestrator.readback import read_run
@@ -234,21 +235,13 @@ def test_ctrl_c_finishes_the_log(tmp_path) -> None:
     assert json.loads((out / "summary.json").read_text())["status"] == "interrupted"
 
 
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
 def services():
     """The fluid and DDA units served over ZeroMQ by their own processes."""
     import subprocess
     import sys
 
-    ports = {"fluid": _free_port(), "dda": _free_port()}
+    ports = {"fluid": free_port(), "dda": free_port()}
     procs = [subprocess.Popen([sys.executable, "-m", f"services.{name}", "--bind",
                                f"tcp://127.0.0.1:{port}"], stderr=subprocess.DEVNULL)
              for name, port in ports.items()]

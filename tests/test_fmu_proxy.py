@@ -9,7 +9,6 @@ wire protocol v2 (leases, CURVE) of the real services.
 
 from __future__ import annotations
 
-import socket
 import subprocess
 import sys
 import textwrap
@@ -17,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from ports import free_port
 
 from fmus.proxy.build import build_proxy_fmu
 from services.scene import load_scene
@@ -30,12 +30,6 @@ WINDOWS = 10
 pytestmark = pytest.mark.skipif(
     subprocess.run(["sh", "-c", "command -v cc"], capture_output=True).returncode != 0,
     reason="no C compiler")
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _wait_up(endpoint: str) -> None:
@@ -58,7 +52,7 @@ def _wait_up(endpoint: str) -> None:
 @pytest.fixture(scope="module")
 def services():
     """The fluid and DDA services in their own processes, as `python -m services.X`."""
-    ports = {"fluid": _free_port(), "dda": _free_port()}
+    ports = {"fluid": free_port(), "dda": free_port()}
     procs = [subprocess.Popen([sys.executable, "-m", f"services.{name}", "--bind",
                                f"tcp://127.0.0.1:{port}"], cwd=ROOT, stderr=subprocess.DEVNULL)
              for name, port in ports.items()]
@@ -184,7 +178,7 @@ DIES = """
 
 
 def test_a_dead_service_is_an_error_not_a_hang(proxies, tmp_path) -> None:
-    port = _free_port()  # nothing listens here
+    port = free_port()  # nothing listens here
     proc = subprocess.run([sys.executable, "-c", textwrap.dedent(DEAD), str(ROOT / "tests"),
                            str(proxies["dda"]), f"tcp://127.0.0.1:{port}"],
                           capture_output=True, text=True, timeout=120, cwd=ROOT)
@@ -193,7 +187,7 @@ def test_a_dead_service_is_an_error_not_a_hang(proxies, tmp_path) -> None:
     assert "no reply to 'ping' within 1 s" in proc.stdout
 
     # a service that dies between two steps: doStep returns fmi2Error with the reason logged
-    port = _free_port()
+    port = free_port()
     svc = subprocess.Popen([sys.executable, "-m", "services.dda", "--bind",
                             f"tcp://127.0.0.1:{port}"], cwd=ROOT, stderr=subprocess.DEVNULL)
     try:
@@ -220,7 +214,7 @@ def test_proxy_speaks_curve_and_carries_the_lease(tmp_path) -> None:
 
     keys = tmp_path / "keys"
     assert main(["keys", str(keys)]) == 0
-    port = _free_port()
+    port = free_port()
     endpoint = f"tcp://127.0.0.1:{port}"
     svc = subprocess.Popen([sys.executable, "-m", "services.dda", "--bind", endpoint,
                             "--keys", str(keys)], cwd=ROOT, stderr=subprocess.DEVNULL)

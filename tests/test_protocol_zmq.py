@@ -3,11 +3,11 @@ input (so save/restore and errors are observable)."""
 
 from __future__ import annotations
 
-import socket
 import threading
 
 import numpy as np
 import pytest
+from ports import free_port
 
 from services.protocol.client import ZmqUnit
 from services.protocol.codec import decode, encode, ports_from_wire, ports_to_wire
@@ -48,15 +48,9 @@ class Accumulator:
 WINDOW_1S = ["coupling.window_s=1.0", "coupling.duration_s=10.0"]
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture
 def served():
-    endpoint = f"tcp://127.0.0.1:{_free_port()}"
+    endpoint = f"tcp://127.0.0.1:{free_port()}"
     ready, stop = threading.Event(), threading.Event()
     th = threading.Thread(target=serve, args=(Accumulator, "acc", endpoint, ready, stop),
                           daemon=True)
@@ -102,7 +96,7 @@ def test_remote_dda_contact_state_matches_in_process() -> None:
     """/dda/contacts over the wire: the served DDA unit's contact state equals the local one."""
     from services.dda.unit import DdaUnit
 
-    endpoint = f"tcp://127.0.0.1:{_free_port()}"
+    endpoint = f"tcp://127.0.0.1:{free_port()}"
     ready, stop = threading.Event(), threading.Event()
     th = threading.Thread(target=serve, args=(DdaUnit, "dda", endpoint, ready, stop), daemon=True)
     th.start()
@@ -138,7 +132,7 @@ def test_remote_failure_names_the_unit_and_service_survives(served) -> None:
 
 
 def test_timeout_names_the_unit_and_the_client_recovers() -> None:
-    endpoint = f"tcp://127.0.0.1:{_free_port()}"
+    endpoint = f"tcp://127.0.0.1:{free_port()}"
     unit = ZmqUnit(endpoint, "fluid", timeout_s=0.3)
     with pytest.raises(UnitError, match=r"unit 'fluid'.*no reply to 'ping' within 0.3 s"):
         unit.ping(timeout_s=0.3)

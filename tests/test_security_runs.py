@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from ports import free_port
 
 from orchestrator.cli import main
 from orchestrator.readback import read_run
@@ -70,19 +71,11 @@ def test_an_existing_run_folder_is_kept_intact(tmp_path, capsys) -> None:
     assert read_run(out / "run.mcap").n_windows == 3
 
 
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
 def services():
     procs, sets = [], ['coupling.transport="zmq"']
     for name in ("fluid", "dda"):
-        ep = f"tcp://127.0.0.1:{_free_port()}"
+        ep = f"tcp://127.0.0.1:{free_port()}"
         p = subprocess.Popen([sys.executable, "-m", f"services.{name}", "--bind", ep],
                              env=ENV, cwd=ROOT, stderr=subprocess.PIPE)
         assert "serving on" in p.stderr.readline().decode()

@@ -24,6 +24,7 @@ import msgpack
 import numpy as np
 import pytest
 import zmq
+from ports import free_port
 
 from orchestrator.cli import main
 from services.protocol.client import BusyError, ZmqUnit
@@ -40,12 +41,6 @@ SCEN = "scenarios/paper-caisson.toml"
 # SGN on the paper scene for speed: outside its measured envelope, so it must be asked for
 SGN = ["--fluid", "sgn", "--set", "fluid.proceed_outside_validity=true"]
 ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(TESTS)])}
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def start_service(module: str, *args: str, factory: str | None = None):
