@@ -63,15 +63,15 @@ def rcm_order(indices, indptr, nm):
     return perm
 
 
-@nb.njit(cache=True)
-def _matmul6(a, b, out, sign):
-    """out += sign * a @ b for 6 x 6 blocks."""
+@nb.njit(cache=True, inline="always")
+def _sub_abt6(a, b, out):
+    """out -= a @ b^T for 6 x 6 blocks (one accumulated sum per entry)."""
     for i in range(6):
         for j in range(6):
             acc = 0.0
             for k in range(6):
-                acc += a[i, k] * b[k, j]
-            out[i, j] += sign * acc
+                acc += a[i, k] * b[j, k]
+            out[i, j] -= acc
 
 
 @nb.njit(cache=True)
@@ -190,14 +190,7 @@ def ldl_factor(data, indices, indptr, nm):
                 for b in range(6):
                     wij[a, b] = low[oi + j - fi, a, b]
             for k in range(max(fi, fj), j):
-                wk = w[k - fi]
-                lk = oj + k - fj
-                for a in range(6):
-                    for b in range(6):
-                        acc = 0.0
-                        for c in range(6):
-                            acc += wk[a, c] * low[lk, b, c]
-                        wij[a, b] -= acc
+                _sub_abt6(w[k - fi], low[oj + k - fj], wij)
             # L[i, j] = W[i, j] D_j^-1
             for a in range(6):
                 for b in range(6):
@@ -208,14 +201,7 @@ def ldl_factor(data, indices, indptr, nm):
         # D_i = A[i, i] - sum_k W[i, k] L[i, k]^T
         d = diag[i]
         for k in range(fi, i):
-            wk = w[k - fi]
-            lk = oi + k - fi
-            for a in range(6):
-                for b in range(6):
-                    acc = 0.0
-                    for c in range(6):
-                        acc += wk[a, c] * low[lk, b, c]
-                    d[a, b] -= acc
+            _sub_abt6(w[k - fi], low[oi + k - fi], d)
         _inv6(d, dinv[i])
     work = 0
     for i in range(nm):
