@@ -36,13 +36,20 @@ def _expected_joints(scene, distance: float, kinds=("armour",)) -> set[tuple[str
     return out
 
 
+PYRAMID = ["armour.layout=pyramid", "mound.shoreward_berm_m=9.0"]  # 3-2-1 rows on a 9 m berm
+
+
+@pytest.mark.parametrize("layout", ["slope", "pyramid"])
 @pytest.mark.parametrize("shape", ["cube", "accropod", "tetrapod"])
-def test_paper_scene_bonds_every_unit_joint(shape):
-    """With C = 2 MPa and sigma_t = 0.7 MPa (Fig. 18(b)) every unit-unit and unit-mound joint
+def test_paper_scene_bonds_every_unit_joint(shape, layout):
+    """With C = 2 MPa and sigma_t = 0.7 MPa (Fig. 18(b)) every unit-unit and unit-ground joint
     of the paper scene is bonded at the start of the run, although the scene places the units
-    5 mm above their support and 1 cm apart: 9 unit-unit and 3 unit-mound joints, the same set
-    as an independent distance count (shapely); the caisson is bonded only with 'all'."""
-    sc = load_scene("scenarios/paper-caisson.toml", [f"armour.shape={shape}", *BONDED])
+    5 mm above their support and 1 cm apart: the same set as an independent distance count
+    (shapely); the caisson is bonded only with 'all'. Slope layout (the paper scenario's):
+    every unit is bonded to the ground it lies on. Pyramid: 9 unit-unit and 3 unit-mound."""
+    extra = PYRAMID if layout == "pyramid" else []
+    sc = load_scene("scenarios/paper-caisson.toml", [f"armour.shape={shape}", *BONDED, *extra])
+    assert sc.scenario.armour.layout == layout
     unit = DdaUnit()
     unit.setup(sc)
     unit.step(0.0, 0.01, {"pressure": np.zeros(sc.probes.count)})
@@ -50,15 +57,21 @@ def test_paper_scene_bonds_every_unit_joint(shape):
     got = {tuple(sorted((names[a], names[b]))) for a, b in unit.model.bonded_joints()}
     want = _expected_joints(sc, sc.scenario.contact.bond_distance_m)
     assert got == want
-    assert len(got) == 12
-    assert sum("mound" in j for j in got) == 3
+    units = [b.name for b in sc.blocks if b.kind == "armour"]
+    if layout == "pyramid":
+        assert len(got) == 12
+        assert sum("mound" in j for j in got) == 3
+    else:
+        on_ground = {n for j in got for n in j if {"mound", "seabed"} & set(j)} - {"mound",
+                                                                                  "seabed"}
+        assert on_ground == set(units)
     cs = unit.contact_state()
     assert np.all(cs["bond_mode"] == INTACT) and np.all(cs["bond_failed_t"] == -1.0)
     assert np.all(cs["bond_length"] >= sc.scenario.contact.bond_point_length_m - 1e-12)
     assert np.count_nonzero(cs["bond"] >= 0) == cs["bond_blocks"].shape[0]
 
     every = load_scene("scenarios/paper-caisson.toml",
-                       [f"armour.shape={shape}", *BONDED, "contact.bonded_joints=all"])
+                       [f"armour.shape={shape}", *BONDED, *extra, "contact.bonded_joints=all"])
     u2 = DdaUnit()
     u2.setup(every)
     u2.step(0.0, 0.01, {"pressure": np.zeros(every.probes.count)})
@@ -285,8 +298,10 @@ def test_bonds_logged_on_contacts_channel_and_summary(tmp_path):
 
     summary = json.loads((out / "summary.json").read_text())
     b = summary["bonds"]
-    assert len(b["joints"]) == 12 and b["intact"] == b["bonds"] and b["failed"] == []
-    assert "unit4/unit6" in b["joints"] and "mound/unit1" in b["joints"]
+    sc = load_scene("scenarios/paper-caisson.toml", BONDED)
+    want = {"/".join(j) for j in _expected_joints(sc, sc.scenario.contact.bond_distance_m)}
+    assert set(b["joints"]) == want and b["intact"] == b["bonds"] and b["failed"] == []
+    assert "unit4/unit5" in b["joints"] and "mound/unit1" in b["joints"]
     from orchestrator.readback import read_run
 
     last = read_run(out / "run.mcap").contacts[-1]

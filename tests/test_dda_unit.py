@@ -247,17 +247,22 @@ def test_save_restore_bit_for_bit_sparse_path():
     assert np.array_equal(m.vel, w1)
 
 
+@pytest.mark.parametrize("layout", ["slope", "pyramid"])
 @pytest.mark.parametrize("shape", ["cube", "accropod", "tetrapod"])
-def test_paper_start_arrangement_is_stable(shape):
-    """The scene's start arrangement (3-2-1 rows behind the caisson, each unit dropped onto
+def test_paper_start_arrangement_is_stable(shape, layout):
+    """The scene's start arrangement (slope: one layer along the berm, the 1:2 shoreward
+    slope and the seabed; pyramid: 3-2-1 rows behind the caisson, each unit dropped onto
     what is below it) stays put under gravity and still-water pressure: over 2 s no unit
     moves more than 2 cm (the settling into the Table 1 penalty springs is about 5 mm a
     row) or turns more than 0.5 degree. Reference: static equilibrium (the paper's
-    section 4.3 arranges its units "to ensure the initial position stability")."""
+    section 4.3 arranges its units "to ensure the initial position stability"); a cube on
+    the 1:2 slope holds by friction, tan 26.6 deg = 0.5 < mu = 0.6."""
     from services.dda.loads import hydrostatic_pressure
     from services.dda.unit import DdaUnit
 
-    scene = load_scene("scenarios/paper-caisson.toml", [f"armour.shape={shape}"])
+    extra = ["armour.layout=pyramid", "mound.shoreward_berm_m=9.0"] if layout == "pyramid" \
+        else []
+    scene = load_scene("scenarios/paper-caisson.toml", [f"armour.shape={shape}", *extra])
     unit = DdaUnit()
     unit.setup(scene)
     w = scene.water

@@ -209,3 +209,37 @@ def test_resolved_scenario_round_trips_through_toml(path: Path) -> None:
 
     sc = load_scenario(path, ["armour.shape=tetrapod"] if "paper" in path.stem else [])
     assert parse_scenario_text(scenario_to_toml(sc)) == sc
+
+
+@pytest.mark.parametrize("shape", sorted(SHAPES))
+def test_slope_layout_lays_units_along_the_ground_behind_the_caisson(shape: str) -> None:
+    """armour.layout = "slope" (the paper scenario's): one layer from the caisson's rear face
+    over the berm, down the 1:2 shoreward slope and on to the seabed. Each unit lies within
+    gap/2 (+1 um) of the ground, touches no other block, bridges neither the berm edge nor
+    the toe, and a cube on the slope is turned to lie flat on it (atan(1/2) = 26.57 deg)."""
+    scene = load_scene(ROOT / "scenarios/paper-caisson.toml", [f"armour.shape={shape}"])
+    assert scene.scenario.armour.layout == "slope"
+    sc = scene.scenario
+    gap = sc.armour.gap_m
+    ground = [Polygon(b.vertices) for b in scene.blocks if b.kind in ("mound", "seabed")]
+    units = [b for b in scene.blocks if b.kind == "armour"]
+    rear = scene.wall.x + scene.wall.width
+    x_edge = rear + sc.mound.shoreward_berm_m
+    x_toe = x_edge + sc.mound.shoreward_slope * sc.mound.height_m
+    where = set()
+    for k, u in enumerate(units):
+        p = Polygon(u.vertices)
+        assert min(p.distance(g) for g in ground) == pytest.approx(gap / 2, abs=1e-6), k
+        for v in units[:k]:
+            assert p.distance(Polygon(v.vertices)) >= gap / 2 - 1e-9
+        lo, hi = u.vertices[:, 0].min(), u.vertices[:, 0].max()
+        part = "berm" if hi <= x_edge + 1e-9 else "slope" if lo >= x_edge - 1e-9 and \
+            u.centroid[0] < x_toe else "seabed"
+        where.add(part)
+        if part == "seabed":
+            assert lo >= x_toe - 1e-9, f"unit {k + 1} bridges the toe"
+        if part == "slope" and shape == "cube":
+            e = np.diff(np.vstack([u.vertices, u.vertices[:1]]), axis=0)
+            ang = np.degrees(np.arctan2(e[:, 1], e[:, 0])) % 90.0
+            assert np.allclose(ang, 90.0 - np.degrees(np.arctan(0.5)), atol=1e-6)
+    assert "slope" in where and units[0].vertices[:, 0].min() >= rear

@@ -124,6 +124,15 @@ def test_real_process_exit_status_and_no_traceback(tmp_path) -> None:
 
 
 def test_units_that_do_not_fit_on_the_berm_are_refused(capsys) -> None:
-    rc = main(["scene", str(PAPER), "--set", "armour.size_m=3.5"])
+    rc = main(["scene", str(PAPER), "--set", "armour.size_m=3.5", "--set",
+               "armour.layout=pyramid"])
     err = capsys.readouterr().err
     assert rc == 2 and "mound.shoreward_berm_m" in err and "needs" in err
+
+
+def test_slope_units_that_run_off_the_domain_are_refused(capsys) -> None:
+    """layout=slope lays units along the ground to the domain's end, and no further."""
+    rc = main(["scene", str(PAPER), "--set", "armour.count=40"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "armour.layout" in err and "domain.length_m" in err
+    assert "Traceback" not in err

@@ -480,8 +480,16 @@ def section_cohesion(ctx: Context) -> Section:
                    "steady_without_s": s0, "steady_with_s": s1}
     fig = "cohesion_units.png"
     _plot_cohesion(ctx.out / fig, hist)
-    lines += ["", "Units are numbered as the scene builds them (3-2-1 rows from the caisson's "
-              "rear face); the paper's Fig. 16 numbering is assumed to be the same.", "",
+    from services.scene.builder import load_scene
+
+    layout = load_scene(ctx.scenario, ctx.extra).scenario.armour
+    order = {"slope": "one layer from the caisson's rear face along the ground, unit 1 "
+             "against the wall", "pyramid": "3-2-1 rows from the caisson's rear face",
+             "row": "one row from the caisson's rear face"}.get(layout.layout, layout.layout)
+    if layout.positions_m is not None:
+        order = "in the order of armour.positions_m"
+    lines += ["", f"Units are numbered as the scene builds them ({order}); the paper's "
+              "Fig. 16 numbering is assumed to be the same.", "",
               f"![units 2 and 5 with and without cohesion]({fig})"]
     return Section(title, True, "\n".join(lines), figures=[fig], data=data)
 

@@ -4,7 +4,8 @@ Geometry, from the paper's Fig. 5: a flat seabed at y = 0 with still water at y 
 rubble mound (fixed block) with a seaward slope 1:S and berms; the porous armour layer as the
 outer band of the mound on its seaward berm and slope; the caisson standing on the mound
 crest with its seaward face at x = (x/h_c) h_c; shoreward armour units behind the caisson,
-each dropped onto what lies below it so the start arrangement touches nothing.
+each dropped onto what lies below it (pyramid, row) or laid along the ground behind the
+caisson (slope), so the start arrangement touches nothing.
 """
 
 from __future__ import annotations
@@ -185,6 +186,8 @@ def _armour_blocks(sc: Scenario, obstacles: list[Polygon]) -> list[np.ndarray]:
     width = float(np.ptp(section[:, 0]))
     pitch = width + a.gap_m
     x_rear = sc.caisson_x() + c.width_m
+    if a.layout == "slope":
+        return _slope_units(sc, section, obstacles, x_rear)
     if a.layout == "row":
         rows = [a.count]
     else:  # pyramid: 3-2-1 for six units, against the caisson's rear face
@@ -219,6 +222,83 @@ def _armour_blocks(sc: Scenario, obstacles: list[Polygon]) -> list[np.ndarray]:
                 ) from None
             units.append(v)
             placed_polys.append(Polygon(v))
+    return units
+
+
+def _surface_behind(sc: Scenario, x_rear: float) -> np.ndarray:
+    """The ground's top from the caisson's rear face shoreward: berm, slope, seabed (x, y)."""
+    length = sc.domain.length_m
+    if sc.mound is None:
+        return np.array([[x_rear, 0.0], [length, 0.0]])
+    m = sc.mound
+    x_edge = x_rear + m.shoreward_berm_m
+    x_toe = x_edge + m.shoreward_slope * m.height_m
+    pts = [[x_rear, m.height_m], [x_edge, m.height_m], [x_toe, 0.0], [max(length, x_toe), 0.0]]
+    return drop_redundant(np.array(pts, float))
+
+
+def _slope_units(sc: Scenario, section: np.ndarray, obstacles: list[Polygon],
+                 x_rear: float) -> list[np.ndarray]:
+    """One layer of units laid along the ground behind the caisson: from its rear face over
+    the shoreward berm, down the shoreward slope (each unit turned to lie on the face it
+    rests on, none bridging the berm edge or the toe) and on to the seabed beyond it. This is
+    where the overtopping jet lands, and where the paper (section 4.3) has its units fall
+    behind the caisson and slide at the toe. Each unit is lowered along the face's normal
+    until it comes within gap/2 of the ground, and moved along the surface until it clears
+    the unit before it by the gap."""
+    a = sc.armour
+    assert a is not None
+    gap = a.gap_m
+    surf = _surface_behind(sc, x_rear)
+    seg = np.diff(surf, axis=0)
+    seg_len = np.hypot(seg[:, 0], seg[:, 1])
+    s_at = np.concatenate([[0.0], np.cumsum(seg_len)])
+    ground = shapely.union_all(obstacles)
+    cen = centroid(section)
+    base = section - cen                      # centred at the section's centroid
+    width = float(np.ptp(base[:, 0]))
+    below = -float(base[:, 1].min())          # centroid height above the unit's base
+    units: list[np.ndarray] = []
+    placed: list[Polygon] = []
+    s = gap + width / 2.0
+    for k in range(a.count):
+        for _ in range(10_000):
+            if s > s_at[-1] - width / 2.0:
+                raise ScenarioError(
+                    "armour.layout", f"cannot place armour unit {k + 1} along the ground "
+                    f"behind the caisson: the domain ends at x = {sc.domain.length_m:g} m "
+                    "(fewer or smaller units, or a longer domain.length_m)")
+            kinks = s_at[1:-1][np.abs(s_at[1:-1] - s) < width / 2.0]
+            if kinks.size:                # a unit never bridges a berm edge or the toe
+                s = float(kinks.max()) + gap / 2.0 + width / 2.0
+            i = min(int(np.searchsorted(s_at, s, side="right")) - 1, len(seg) - 1)
+            t = seg[i] / seg_len[i]
+            normal = np.array([-t[1], t[0]])
+            foot = surf[i] + (s - s_at[i]) * t
+            turned = rotate(base, math.atan2(t[1], t[0]), np.zeros(2))
+
+            def at(lift: float, turned=turned, foot=foot, normal=normal) -> np.ndarray:
+                return turned + foot + normal * (below + lift)
+
+            def hits(v: np.ndarray, others: list[Polygon]) -> bool:
+                p = Polygon(v).buffer(gap / 2.0, join_style="mitre")
+                return p.intersects(ground) or any(p.intersects(o) for o in others)
+
+            lo, hi = 0.0, gap
+            while hits(at(hi), []) and hi < 4 * a.size_m:
+                lo, hi = hi, 2 * hi
+            for _ in range(60):           # lowest lift that clears the ground by gap/2
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if hits(at(mid), []) else (lo, mid)
+                if hi - lo < 1e-9 * a.size_m:
+                    break
+            v = at(hi)
+            if not hits(v, placed):
+                break
+            s += width / 64.0             # against the unit before it: move on along the ground
+        units.append(v)
+        placed.append(Polygon(v))
+        s += width + gap
     return units
 
 

@@ -130,8 +130,10 @@ class ArmourSection(_Section):
     shape: Literal["cube", "accropod", "tetrapod"] = "cube"
     size_m: float = Field(ge=1e-9, le=100.0, description="unit height H (cube: side)")
     material: str = "concrete"
-    layout: Literal["pyramid", "row"] = Field(
-        "pyramid", description="rows stacked against the caisson's rear face"
+    layout: Literal["pyramid", "row", "slope"] = Field(
+        "pyramid", description="pyramid/row: rows stacked against the caisson's rear face on "
+        "the shoreward berm; slope: one layer along the ground from the rear face over the "
+        "berm and down the shoreward slope to the seabed (where the overtopping water lands)"
     )
     gap_m: float = Field(0.01, ge=0, le=100.0, description="clearance between units at the start")
     # a TOML array [x, y] is taken as the pair (strict mode alone would want a tuple)
