@@ -31,6 +31,7 @@ PAPER_IWH_M = (1.86, 3.71, 5.57, 9.28)  # Fig. 12 (a)-(d)
 PAPER_ALPHA = (0.41, 1.45, 0.5)  # Eq. 28
 IWH_GAUGE = "IWH"
 IWH_OFFSET_M = 0.05
+IWH_AFTER_ARRIVAL_S = 4.0  # an IWH run ends this long after the incident crest meets the wall
 IWH_DEFINITION = (
     "IWH_max is the largest free-surface elevation above the still water level, over the "
     f"whole run, at a gauge placed {IWH_OFFSET_M:g} m seaward of the caisson's seaward face "
@@ -183,12 +184,25 @@ def iwh_from_run(mcap: Path) -> dict[str, Any]:
             "model": run.scene.get("units", {}).get("fluid", {}).get("model", "")}
 
 
+def iwh_duration(scenario: Path, extra: list[str]) -> float:
+    """Simulated time an IWH run needs: until IWH_AFTER_ARRIVAL_S after the incident crest,
+    at its celerity, reaches the caisson's face (never longer than the scenario's own run).
+    IWH_max comes at the first impact, so the rest of a 30 s armour run is not needed."""
+    from services.fluid.models.solitary import wave_of
+    from services.scene.builder import load_scene
+
+    scene = load_scene(scenario, extra)
+    arrival = (scene.wall.x - scene.wave.crest_x) / wave_of(scene).c
+    return min(scene.scenario.coupling.duration_s, round(arrival + IWH_AFTER_ARRIVAL_S, 1))
+
+
 def section_iwh(ctx: Context, slopes=PAPER_SLOPES) -> Section:
     from orchestrator.studies.variants import Axis
 
     gauges = iwh_gauge_overrides(ctx.scenario, ctx.extra)
+    duration = iwh_duration(ctx.scenario, ctx.extra)
     res = ctx.sweep("iwh", [Axis("mound.seaward_slope", tuple(repr(float(s)) for s in slopes))],
-                    gauges)
+                    [*gauges, f"coupling.duration_s={duration!r}"])
     ours: list[dict[str, Any]] = []
     for row in res.rows:
         s = float(row["mound.seaward_slope"])
@@ -205,8 +219,13 @@ def section_iwh(ctx: Context, slopes=PAPER_SLOPES) -> Section:
     models = sorted({o.get("model", "") for o in good} - {""})
     fig = "iwh_slope.png"
     _plot_iwh(ctx.out / fig, good, our_fit, paper_fit)
+    late = [o for o in good if o["time_s"] > duration - 1.0]
     lines = [IWH_DEFINITION, "",
-             f"Fluid model: {', '.join(models) or 'none completed'}.", "",
+             f"Fluid model: {', '.join(models) or 'none completed'}. Each run ends at t = "
+             f"{duration:g} s, {IWH_AFTER_ARRIVAL_S:g} s after the incident crest reaches the "
+             "caisson's face" + (f"; in {len(late)} run(s) the maximum came in the last "
+                                 "second, so it may lie later" if late else
+                                 "; every maximum came more than 1 s before the end") + ".", "",
              "| slope 1:S | paper IWH_max (m) | ours (m) | ours - paper (m) | time of ours (s) |",
              "|---|---|---|---|---|"]
     for o in ours:
