@@ -14,12 +14,17 @@ the block's edges. A probe the scene lays on a block edge is
   At a patch end with no second face the face's value is moved hydrostatically, with its
   mixture density, to the probe;
 - buried when no patch runs along it: faces that rest on the mound or on another unit (the
-  caisson base, unit bottoms, closed clearances). A buried probe between two sampled probes
-  of its own edge gets the linear interpolation between them (the caisson base between its
-  sampled heels, a unit's bottom between its sampled corners); a buried probe with no sampled
-  probe on both sides of it on its edge takes the pressure of the nearest wetted face (any
-  patch, the ground included), moved hydrostatically to the probe's level: the water in the
-  closed clearances is taken as at rest relative to that face.
+  caisson base, unit bottoms, closed clearances). The water under a buried face reaches
+  the flow only through the clearance's two openings: the nearest sampled probes of the
+  same block on either side, walking along the block's perimeter (the caisson base between
+  its sampled heels; a unit on the slope, its bottom and closed sides between the corners of
+  its wetted top). A buried probe gets the piezometric pressure p + rho g y interpolated
+  linearly in perimeter distance between those two openings, less rho g y at the probe:
+  exact at rest (buoyancy and uplift), and the linear head loss of a steady seepage through
+  the clearance otherwise. Each buried face takes its pressure from its own openings, so a
+  unit is never handed the pressure of a face of another block. A block with no sampled
+  probe at all (enclosed by its neighbours) takes the pressure of the nearest wetted face
+  (any patch, the ground included), moved hydrostatically to the probe's level.
 Gauge pressure: OpenFOAM's p is zero at the top boundary; the still air column above a face,
 rho_air g (y_top - y), is taken off so still air reads zero.
 """
@@ -50,6 +55,49 @@ def _unit_normals(seg: np.ndarray) -> np.ndarray:
     d = seg[:, 1] - seg[:, 0]
     n = np.column_stack([d[:, 1], -d[:, 0]])
     return n / np.maximum(np.hypot(*n.T), 1e-300)[:, None]
+
+
+def perimeter_openings(probes, sampled: np.ndarray, edge_lengths: dict[int, np.ndarray]
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """For every probe that is not sampled, the nearest sampled probes of its own block on
+    either side along the block's perimeter (its clearance's two openings) and the weight of
+    the second one (perimeter distance): (n, 2) indices (-1 where the block has no sampled
+    probe, or for a sampled probe) and (n,) weights. edge_lengths[b]: edge lengths of block
+    b in edge order."""
+    n = probes.count
+    pair = np.full((n, 2), -1, dtype=int)
+    weight = np.zeros(n)
+    for b in np.unique(probes.block):
+        mine = np.flatnonzero(probes.block == b)
+        lens = edge_lengths[int(b)]
+        start = np.concatenate([[0.0], np.cumsum(lens)[:-1]])
+        perimeter = float(lens.sum())
+        arc = start[probes.edge[mine]] + probes.t[mine] * lens[probes.edge[mine]]
+        wet = sampled[mine]
+        if not wet.any():
+            continue
+        s_wet, k_wet = arc[wet], mine[wet]
+        for j in np.flatnonzero(~wet):
+            ahead = (s_wet - arc[j]) % perimeter      # distance forward to each opening
+            behind = (arc[j] - s_wet) % perimeter     # and backward
+            f, r = int(np.argmin(ahead)), int(np.argmin(behind))
+            span = ahead[f] + behind[r]
+            pair[mine[j]] = (k_wet[r], k_wet[f])
+            weight[mine[j]] = behind[r] / span if span > 0 else 0.0
+    return pair, weight
+
+
+def piezometric_fill(p: np.ndarray, rho: np.ndarray, y: np.ndarray, pair: np.ndarray,
+                     weight: np.ndarray, g: float) -> np.ndarray:
+    """p at the probes with an opening pair: p + rho g y interpolated between the two
+    openings (their mixture densities rho), less rho g y at the probe."""
+    out = p.copy()
+    m = pair[:, 0] >= 0
+    a, b, w = pair[m, 0], pair[m, 1], weight[m]
+    rho_q = (1 - w) * rho[a] + w * rho[b]
+    head = (1 - w) * (p[a] + rho[a] * g * y[a]) + w * (p[b] + rho[b] * g * y[b])
+    out[m] = head - rho_q * g * y[m]
+    return out
 
 
 @dataclass
@@ -115,21 +163,12 @@ class ProbeSampling:
                     span = float(np.dot(centres[p][g] - centres[p][f], u))
                     w = float(np.clip(s / span, 0.0, 1.0)) if abs(span) > 1e-12 else 0.0
             refs[k] = (slot(p, f), slot(p, g if w > 0 else f), w)
-        # Buried probes: between sampled probes of their edge, else the nearest wetted face.
-        self.between = np.full((n, 2), -1, dtype=int)
-        self.between_w = np.zeros(n)
+        # Buried probes: between their clearance's openings, else the nearest wetted face.
+        lens = {i: np.hypot(*np.diff(np.vstack([b.vertices, b.vertices[:1]]), axis=0).T)
+                for i, b in enumerate(scene.blocks)}
+        self.between, self.between_w = perimeter_openings(pr, self.sampled, lens)
         nearest: list[tuple[str, int] | None] = [None] * n
-        for k in np.flatnonzero(~self.sampled):
-            same = np.flatnonzero((pr.block == pr.block[k]) & (pr.edge == pr.edge[k])
-                                  & self.sampled)
-            lo = same[pr.t[same] < pr.t[k]]
-            hi = same[pr.t[same] > pr.t[k]]
-            if len(lo) and len(hi):
-                a = lo[np.argmax(pr.t[lo])]
-                b = hi[np.argmin(pr.t[hi])]
-                self.between[k] = (a, b)
-                self.between_w[k] = (pr.t[k] - pr.t[a]) / (pr.t[b] - pr.t[a])
-                continue
+        for k in np.flatnonzero(~self.sampled & (self.between[:, 0] < 0)):
             best = (np.inf, None)
             for p in patches:
                 d = _segment_distance(pr.points[k], segs[p])
@@ -192,9 +231,6 @@ class ProbeSampling:
         lone = w == 0  # a patch end: the face moved hydrostatically with its mixture density
         rho = a_i * rho_w + (1 - a_i) * RHO_AIR
         out = np.where(lone, gauge[i] + rho * g * (y_i - y_q), out)
-        mid = self.between[:, 0] >= 0
-        if mid.any():
-            a_, b_ = self.between[mid, 0], self.between[mid, 1]
-            bw = self.between_w[mid]
-            out[mid] = (1 - bw) * out[a_] + bw * out[b_]
-        return out
+        rho_q = np.where(lone, rho, (1 - w) * (a_i * rho_w + (1 - a_i) * RHO_AIR)
+                         + w * (a_j * rho_w + (1 - a_j) * RHO_AIR))
+        return piezometric_fill(out, rho_q, y_q, self.between, self.between_w, g)
