@@ -452,81 +452,106 @@ def steady_time(t, d, tol_m: float = 0.01) -> float | None:
     return float(t[k]) if k < len(t) else None
 
 
-def section_cohesion(ctx: Context) -> Section:
-    title = "Cohesion: C = 0 against C = 2 MPa, sigma_t = 0.7 MPa (Fig. 18-19)"
-    cases = list(COHESION)
-    res = ctx.cases("cohesion", [{"contact.cohesion_Pa": c, "contact.tensile_strength_Pa": t}
-                                 for c, t in COHESION.values()], ['armour.shape="cube"'])
-    res_rows = list(zip(cases, res.rows, strict=True))
-    substitution = ("The paper's zero-cohesion case keeps sigma_t = 0.7 MPa, which violates its "
-                    "own condition sigma_t <= C cot(phi) (with C = 0 the cap is 0), and the "
-                    "scenario schema refuses it; we ran C = 0 with sigma_t = 0 instead.")
-    failed = [(lab, r) for lab, r in res_rows if r["status"] != "completed"]
+COHESION_SHAPES = ("cube", "tetrapod")  # the paper's cubes, and the shape ours moves most
+
+
+def _cohesion_runs(ctx: Context, shape: str):
+    """The two cohesion cases for one armour shape: (label -> run folder) or an error."""
+    name = "cohesion" if shape == "cube" else f"cohesion-{shape}"
+    res = ctx.cases(name, [{"contact.cohesion_Pa": c, "contact.tensile_strength_Pa": t}
+                           for c, t in COHESION.values()], [f'armour.shape="{shape}"'])
+    rows = list(zip(COHESION, res.rows, strict=True))
+    failed = [(lab, r) for lab, r in rows if r["status"] != "completed"]
     if failed:
-        return Section(title, False, "", "runs failed: " + "; ".join(
-            f"{lab}: {r['error']}" for lab, r in failed))
-    folders = {lab: ctx.work / "cohesion" / r["folder"] for lab, r in res_rows}
-    loads = [armour_load(f / "run.mcap") for f in folders.values()]
-    if not all(ld["loaded"] for ld in loads):
-        return Section(title, False, substitution, _not_loaded_reason(loads),
-                       data={"loads": loads})
-    hist = {lab: unit_history(f / "run.mcap") for lab, f in folders.items()}
-    a, b = (hist[lab] for lab in cases)
-    same = all(np.allclose(a[n], b[n], atol=1e-9) for n in ("unit2", "unit5") if n in a)
-    if same:
-        return Section(title, False, substitution,
-                       "cohesion changed nothing: units 2 and 5 follow the same path to 1e-9 m "
-                       "with and without it, so no joint between the units was bonded (the DDA "
-                       "of this checkout bonds only contacts closed at t = 0, while the units "
-                       "are placed with clearances); this section is computed once bonding by "
-                       "proximity is in the DDA unit", data={"loads": loads})
-    lines = [substitution, "", "| unit | quantity | paper | ours |", "|---|---|---|---|"]
-    data: dict[str, Any] = {"loads": loads}
-    for n in ("unit2", "unit5"):
-        m0, m1 = max(a[n]), max(b[n])
-        red = 100 * (1 - m1 / m0) if m0 > 0 else float("nan")
-        s0, s1 = steady_time(a["t"], a[n]), steady_time(b["t"], b[n])
-        pc = PAPER_COHESION[n]
-        lines += [f"| {n} | displacement reduction with cohesion | {pc['reduction_pct']}% | "
-                  f"{red:.1f}% |",
-                  f"| {n} | largest displacement without / with (m) | "
-                  f"{pc.get('max_without_m', '-')} / {pc.get('max_with_m', '-')} | "
-                  f"{m0:.2f} / {m1:.2f} |",
-                  f"| {n} | steady from, without / with (s) | "
-                  f"{pc.get('steady_without_s', '-')} / {pc.get('steady_with_s', '-')} | "
-                  f"{s0 if s0 is None else f'{s0:.1f}'} / {s1 if s1 is None else f'{s1:.1f}'} |"]
-        data[n] = {"max_without_m": m0, "max_with_m": m1, "reduction_pct": red,
-                   "steady_without_s": s0, "steady_with_s": s1}
-    fig = "cohesion_units.png"
-    _plot_cohesion(ctx.out / fig, hist)
+        return None, "runs failed: " + "; ".join(f"{lab}: {r['error']}" for lab, r in failed)
+    return {lab: ctx.work / name / r["folder"] for lab, r in rows}, ""
+
+
+def section_cohesion(ctx: Context) -> Section:
     from services.scene.builder import load_scene
 
+    title = "Cohesion: C = 0 against C = 2 MPa, sigma_t = 0.7 MPa (Fig. 18-19)"
+    cases = list(COHESION)
+    substitution = ("The paper's zero-cohesion case keeps sigma_t = 0.7 MPa, which violates its "
+                    "own condition sigma_t <= C cot(phi) (with C = 0 the cap is 0), and the "
+                    "scenario schema refuses it; we ran C = 0 with sigma_t = 0 instead. The "
+                    "paper's study is on cubes; we also run the shape whose units the "
+                    "overtopping moves most in our scene (tetrapods, see the SD section).")
+    lines = [substitution, "", "| shape | unit | quantity | paper | ours |",
+             "|---|---|---|---|---|"]
+    data: dict[str, Any] = {}
+    hists: dict[str, dict] = {}
+    for shape in COHESION_SHAPES:
+        folders, why = _cohesion_runs(ctx, shape)
+        if folders is None:
+            return Section(title, False, substitution, f"{shape}: {why}")
+        loads = [armour_load(f / "run.mcap") for f in folders.values()]
+        if not all(ld["loaded"] for ld in loads):
+            return Section(title, False, substitution, _not_loaded_reason(loads),
+                           data={"loads": loads})
+        names = [f"unit{k}" for k in range(1, 7)]
+        hist = {lab: unit_history(f / "run.mcap", names) for lab, f in folders.items()}
+        a, b = (hist[lab] for lab in cases)
+        if all(np.allclose(a[n], b[n], atol=1e-9) for n in names if n in a):
+            return Section(title, False, substitution,
+                           f"cohesion changed nothing ({shape}): every unit follows the same "
+                           "path to 1e-9 m with and without it, so no joint between the units "
+                           "was bonded", data={"loads": loads})
+        moved = max((n for n in names if n in a), key=lambda n: max(a[n]))
+        show = [n for n in ("unit2", "unit5") if n in a] + ([moved] if moved not in
+                                                              ("unit2", "unit5") else [])
+        data[shape] = {"loads": loads}
+        for n in show:
+            m0, m1 = max(a[n]), max(b[n])
+            red = 100 * (1 - m1 / m0) if m0 > 0 else float("nan")
+            s0, s1 = steady_time(a["t"], a[n]), steady_time(b["t"], b[n])
+            pc = PAPER_COHESION.get(n, {}) if shape == "cube" else {}
+            ref = f"{pc['reduction_pct']}%" if "reduction_pct" in pc else "-"
+            lines += [f"| {shape} | {n} | displacement reduction with cohesion | {ref} | "
+                      f"{red:.1f}% |",
+                      f"| {shape} | {n} | largest displacement without / with (m) | "
+                      f"{pc.get('max_without_m', '-')} / {pc.get('max_with_m', '-')} | "
+                      f"{m0:.3f} / {m1:.3f} |",
+                      f"| {shape} | {n} | steady from, without / with (s) | "
+                      f"{pc.get('steady_without_s', '-')} / {pc.get('steady_with_s', '-')} | "
+                      f"{s0 if s0 is None else f'{s0:.1f}'} / "
+                      f"{s1 if s1 is None else f'{s1:.1f}'} |"]
+            data[shape][n] = {"max_without_m": m0, "max_with_m": m1, "reduction_pct": red,
+                              "steady_without_s": s0, "steady_with_s": s1}
+        hists[shape] = {lab: {k: h[k] for k in ("t", *show)} for lab, h in hist.items()}
+    fig = "cohesion_units.png"
+    _plot_cohesion(ctx.out / fig, hists)
     layout = load_scene(ctx.scenario, ctx.extra).scenario.armour
     order = {"slope": "one layer from the caisson's rear face along the ground, unit 1 "
              "against the wall", "pyramid": "3-2-1 rows from the caisson's rear face",
              "row": "one row from the caisson's rear face"}.get(layout.layout, layout.layout)
     if layout.positions_m is not None:
         order = "in the order of armour.positions_m"
-    lines += ["", f"Units are numbered as the scene builds them ({order}); the paper's "
+    lines += ["", "Steady from: the first time after which the displacement stays within "
+              "1 cm of its final value.", "",
+              f"Units are numbered as the scene builds them ({order}); the paper's "
               "Fig. 16 numbering is assumed to be the same.", "",
-              f"![units 2 and 5 with and without cohesion]({fig})"]
+              f"![units with and without cohesion]({fig})"]
     return Section(title, True, "\n".join(lines), figures=[fig], data=data)
 
 
-def _plot_cohesion(path: Path, hist) -> None:
+def _plot_cohesion(path: Path, hists: dict[str, dict[str, dict]]) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    for (lab, h), ls in zip(hist.items(), ("-", "--"), strict=False):
-        for n, c in (("unit2", "#c0392b"), ("unit5", "#2980b9")):
-            if n in h:
+    fig, axes = plt.subplots(1, len(hists), figsize=(5.5 * len(hists), 3.5), squeeze=False)
+    colours = ("#c0392b", "#2980b9", "#27ae60")
+    for ax, (shape, hist) in zip(axes[0], hists.items(), strict=True):
+        for (lab, h), ls in zip(hist.items(), ("-", "--"), strict=False):
+            units = [k for k in h if k != "t"]
+            for n, c in zip(units, colours, strict=False):
                 ax.plot(h["t"], h[n], ls, color=c, label=f"{n}, {lab}")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("displacement (m)")
-    ax.legend(fontsize=7)
+        ax.set_title(shape, fontsize=9)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("displacement (m)")
+        ax.legend(fontsize=6)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
