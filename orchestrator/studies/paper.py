@@ -407,11 +407,67 @@ def section_sd(ctx: Context) -> Section:
               f"{'agrees' if order_disp else 'does not agree'} (displacement SD, "
               f"sqrt(SD_dx^2 + SD_dy^2): " + ", ".join(f"{s} {disp[s]:.3f} m" for s in SHAPES)
               + f"). Paper: accropod highest for rotation — ours: {rot_top} highest."]
+    costs = {s: run_cost(f, summ[s]) for s, f in runs.items()}
+    lines += ["", "| shape | caisson final dx (m) | caisson max sliding (m) | fluid cells | "
+              "wall (s) | wall per simulated s |", "|---|---|---|---|---|---|"]
+    for s in SHAPES:
+        c, k = summ[s].get("caisson") or {}, costs[s]
+        lines.append(f"| {s} | {c.get('final_dx_m', float('nan')):.4f} | "
+                     f"{c.get('max_sliding_m', float('nan')):.4f} | {k['cells'] or '-'} | "
+                     f"{k['wall_s']:.0f} | {k['wall_per_simulated_s']:.1f} |")
+    res_slope = slope_resistance(ctx)
+    if res_slope:
+        lines += ["", "Why the order can differ from the paper's: in 2D a unit is a section, "
+                  "so its weight per metre is its section's area (the interlocking of 3D "
+                  "tetrapods and accropods is not there). Resistance of one unit on the "
+                  "shoreward slope to sliding down it, mu W' cos(theta) - W' sin(theta), "
+                  "W' = submerged weight per metre:", "",
+                  "| shape | section area (m2) | W' (kN/m) | resistance on the slope (kN/m) |",
+                  "|---|---|---|---|"]
+        lines += [f"| {s} | {r['area_m2']:.2f} | {r['submerged_weight_kN']:.1f} | "
+                  f"{r['slope_resistance_kN']:.2f} |" for s, r in res_slope.items()]
     fig = "armour_sd.png"
     _plot_sd(ctx.out / fig, sd)
     lines += ["", f"![SD of Eq. 29]({fig})"]
     return Section(title, True, "\n".join(lines), figures=[fig],
-                   data={"sd": sd, "loads": loads})
+                   data={"sd": sd, "loads": loads, "costs": costs,
+                         "caisson": {s: summ[s].get("caisson") for s in SHAPES},
+                         "slope_resistance": res_slope})
+
+
+def run_cost(folder: Path, summary: dict[str, Any]) -> dict[str, Any]:
+    """Fluid cells (the OpenFOAM case's, when there is one), wall time and wall time per
+    simulated second of a run."""
+    meta = folder / "openfoam-case" / "cosim-case.json"
+    cells = json.loads(meta.read_text()).get("cells") if meta.is_file() else None
+    wall, sim = float(summary.get("wall_s", 0.0)), float(summary.get("simulated_s", 0.0))
+    return {"cells": cells, "wall_s": wall,
+            "wall_per_simulated_s": wall / sim if sim > 0 else float("nan")}
+
+
+def slope_resistance(ctx: Context) -> dict[str, dict[str, float]]:
+    """Per shape: section area, submerged weight per metre and the resistance of one unit
+    on the shoreward slope to sliding down it (Coulomb friction, the scene's mu)."""
+    from services.scene.builder import load_scene
+    from services.scene.shapes import unit_section
+
+    base = load_scene(ctx.scenario, ctx.extra).scenario
+    if base.mound is None or base.armour is None:
+        return {}
+    theta = math.atan(1.0 / base.mound.shoreward_slope)
+    mu = base.contact.friction_coefficient
+    rho_w, g = base.water.density_kg_m3, base.water.gravity_m_s2
+    rho_c = base.materials[base.armour.material].density_kg_m3
+    out = {}
+    for shape in SHAPES:
+        v = unit_section(shape, base.armour.size_m)
+        x, y = v[:, 0], v[:, 1]
+        area = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+        w_sub = (rho_c - rho_w) * g * area
+        out[shape] = {"area_m2": area, "submerged_weight_kN": w_sub / 1e3,
+                      "slope_resistance_kN": w_sub * (mu * math.cos(theta)
+                                                      - math.sin(theta)) / 1e3}
+    return out
 
 
 def _plot_sd(path: Path, sd: dict[str, dict[str, float]]) -> None:
