@@ -507,14 +507,20 @@ def _plot_cohesion(path: Path, hist) -> None:
 
 # ----------------------------------------------------------------------------- section 4
 def read_tke(case: Path, time_s: float) -> dict[str, np.ndarray]:
-    """Cell centres (C) and TKE (k) of an OpenFOAM case at `time_s` (foamlib). The centres
+    """Cell centres (C) and TKE (k) of an OpenFOAM case at scenario time `time_s` (foamlib).
+    OpenFOAM's t = 0 is scenario time t_offset_s of the case's cosim-case.json (run.py), so
+    the time folder read is time_s - t_offset_s (the nearest, within 0.5 s). The centres
     come from `postProcess -func writeCellCentres`, run here when C is missing."""
     from foamlib import FoamCase
 
+    meta = Path(case) / "cosim-case.json"
+    offset = json.loads(meta.read_text())["t_offset_s"] if meta.exists() else 0.0
     fc = FoamCase(case)
-    tdir = min(fc, key=lambda t: abs(t.time - time_s))
-    if abs(tdir.time - time_s) > 0.5:
-        raise FileNotFoundError(case / f"{time_s:g}")
+    tau = time_s - offset
+    tdir = min((t for t in fc if "k" in t), key=lambda t: abs(t.time - tau), default=None)
+    if tdir is None or abs(tdir.time - tau) > 0.5:
+        raise FileNotFoundError(f"{case}: no k field near scenario time {time_s:g} s "
+                                f"(OpenFOAM time {tau:g} s)")
     if "C" not in tdir:
         from services.fluid.models.openfoam.environment import run_tool
 
@@ -523,7 +529,7 @@ def read_tke(case: Path, time_s: float) -> dict[str, np.ndarray]:
     k = np.asarray(tdir["k"].internal_field, float)
     c = np.asarray(tdir["C"].internal_field, float).reshape(-1, 3)
     return {"x": c[:, 0], "y": c[:, 1], "k": np.broadcast_to(k, c[:, 0].shape).copy(),
-            "time_s": np.array(tdir.time)}
+            "time_s": np.array(tdir.time + offset)}
 
 
 def tke_stats(f: dict[str, np.ndarray], box: tuple[float, float, float, float]) -> dict:
@@ -598,7 +604,8 @@ def section_tke(ctx: Context) -> Section:
         return Section(title, False, "", "fluid.turbulence offers no RAS model to choose")
     res = ctx.sweep("tke", [Axis("porous_layer.thickness_m",
                                  tuple(repr(t) for t in TKE_THICKNESSES_M))],
-                    [f"fluid.turbulence={json.dumps(model_name)}", 'fluid.model="openfoam"'])
+                    [f"fluid.turbulence={json.dumps(model_name)}", 'fluid.model="openfoam"',
+                     f"fluid.write_times_s=[{TKE_TIME_S!r}]"])
     failed = [r for r in res.rows if r["status"] != "completed"]
     if failed:
         return Section(title, False, "", "runs failed: " + "; ".join(r["error"] for r in failed))

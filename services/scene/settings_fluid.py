@@ -94,6 +94,18 @@ class FluidSettings(BaseModel):
         None, ge=1e-4, le=1e3, description="OpenFOAM cell size in the far field, m (None: from "
         "fluid.resolution, or 4 times openfoam_near_cell_m when that is given)",
     )
+    turbulence: Literal["laminar", "kOmegaSST", "kEpsilon"] = Field(
+        "laminar",
+        description="turbulence model of the OpenFOAM case: laminar (no model), or the RAS "
+        "k-omega SST or k-epsilon model (k, omega or epsilon and nut written with the fields)",
+    )
+    write_times_s: list[float] = Field(
+        default_factory=list, max_length=100,
+        description="scenario times, s, at which the OpenFOAM case writes its whole fields "
+        "(U, p, alpha.water, and k, omega or epsilon, nut with a RAS model) into a time "
+        "folder, besides the end; a time before the case's start or after the run's end is "
+        "refused",
+    )
     openfoam_case_dir: str = Field(
         "", description="where the OpenFOAM case is written, relative to the run's output "
         "folder (empty: openfoam-case); a folder there is replaced only if cosim made it"

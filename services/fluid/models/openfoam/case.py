@@ -11,8 +11,10 @@ in, so water crossing a patch at any height sees the atmosphere (p_rgh = 0 there
 p = -rho g y: about 160 kPa of suction at a 16 m crest). hRef is the still water level, so
 p_rgh is small across the interface.
 
-The flow is laminar (no turbulence model): the run-up jet and the overtopping tongue are
-resolved by the mesh, their turbulence (TKE, turbulent dissipation) is not modelled.
+The flow is laminar unless fluid.turbulence names a RAS model (kOmegaSST or kEpsilon,
+turbulence.py: turbulenceProperties, k / omega or epsilon / nut on every patch, their schemes
+and solvers). Laminar, the run-up jet and the overtopping tongue are resolved by the mesh and
+their turbulence (TKE, turbulent dissipation) is not modelled.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from pathlib import Path
 import numpy as np
 from foamlib import FoamFieldFile, FoamFile
 
+from services.fluid.models.openfoam import turbulence as turb
 from services.scene.model import Scene, Water
 
 HEADER = {"version": 2.0, "format": "ascii"}
@@ -46,8 +49,10 @@ def _write(path: Path, cls: str, obj: str, entries: dict) -> None:
 
 
 def write_settings(case: Path, water: Water, end_time: float, window: float, *,
-                   max_courant: float, functions: dict) -> None:
-    """controlDict (with the sampling function objects), fvSchemes, fvSolution, constants."""
+                   max_courant: float, functions: dict, turbulence: str = "laminar") -> None:
+    """controlDict (with the sampling function objects), fvSchemes, fvSolution, constants;
+    `turbulence` is fluid.turbulence (laminar, or the RAS model's schemes and solvers)."""
+    ras_schemes = turb.fv_schemes(turbulence)
     _write(case / "system" / "controlDict", "dictionary", "controlDict", {
         "application": "interFoam", "startFrom": "startTime", "startTime": 0,
         "stopAt": "endTime", "endTime": end_time, "deltaT": min(1e-3, window / 10),
@@ -65,6 +70,7 @@ def write_settings(case: Path, water: Water, end_time: float, window: float, *,
             "div(phi,alpha)": "Gauss vanLeer",
             "div(phirb,alpha)": "Gauss linear",
             "div(((rho*nuEff)*dev2(T(grad(U)))))": "Gauss linear",
+            **ras_schemes.get("div", {}),
         },
         "laplacianSchemes": {"default": "Gauss linear corrected"},
         "interpolationSchemes": {"default": "linear"},
@@ -73,6 +79,7 @@ def write_settings(case: Path, water: Water, end_time: float, window: float, *,
         # equilibrium on any mesh (the correction lets spurious air currents grow on the
         # unstructured cells near the structure).
         "snGradSchemes": {"default": "corrected", "snGrad(rho)": "uncorrected"},
+        **{k: v for k, v in ras_schemes.items() if k != "div"},
     })
     _write(case / "system" / "fvSolution", "dictionary", "fvSolution", {
         "solvers": {
@@ -88,6 +95,7 @@ def write_settings(case: Path, water: Water, end_time: float, window: float, *,
                            "relTol": 0},
             '"U.*"': {"solver": "smoothSolver", "smoother": "symGaussSeidel",
                       "tolerance": 1e-6, "relTol": 0},
+            **turb.fv_solvers(turbulence),
         },
         "PIMPLE": {"momentumPredictor": False, "nOuterCorrectors": 1, "nCorrectors": 3,
                    "nNonOrthogonalCorrectors": 1},
@@ -102,7 +110,7 @@ def write_settings(case: Path, water: Water, end_time: float, window: float, *,
         "sigma": 0.07,
     })
     _write(case / "constant" / "turbulenceProperties", "dictionary", "turbulenceProperties",
-           {"simulationType": "laminar"})
+           turb.properties(turbulence))
     g = case / "constant" / "g"
     _write(g, "uniformDimensionedVectorField", "g",
            {"dimensions": [0, 1, -2, 0, 0, 0, 0], "value": [0.0, -w.gravity, 0.0]})

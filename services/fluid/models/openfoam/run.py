@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from services.fluid.models.openfoam import case as foam_case
+from services.fluid.models.openfoam import turbulence
 from services.fluid.models.openfoam.environment import foam_env, unavailable_reason
 from services.fluid.models.openfoam.fields import start_crest, wave_fields
 from services.fluid.models.openfoam.flume import CellSizes, build_flume
@@ -37,6 +38,7 @@ from services.fluid.models.openfoam.mesh import MeshError, mesh_flume
 from services.fluid.models.openfoam.probes import ProbeFile, read_force_dat
 from services.fluid.models.openfoam.sampling import ProbeSampling
 from services.fluid.models.solitary import wave_of
+from services.scene.errors import ScenarioError
 from services.scene.model import Scene
 from services.scene.paths import fresh_dir
 
@@ -84,6 +86,15 @@ class OpenFoamRun:
             self.flume = build_flume(scene, sizes, self.end_time, t_hit)
         except ValueError as exc:
             raise OpenFoamError(f"cannot build the fluid domain: {exc}") from None
+        fs = scene.scenario.fluid
+        self.turbulence = fs.turbulence
+        self.write_taus = [t - self.t_offset for t in fs.write_times_s]
+        for t, tau in zip(fs.write_times_s, self.write_taus, strict=True):
+            if not 0.0 < tau <= self.end_time - window:
+                raise ScenarioError(
+                    "fluid.write_times_s", f"{t:g} s is outside the OpenFOAM run, which "
+                    f"covers scenario times {self.t_offset:.4g} s (the wave's start) to "
+                    f"{self.t_offset + self.end_time - window:.4g} s")
         self._proc: subprocess.Popen | None = None
         self.n_cells = 0
 
@@ -126,7 +137,7 @@ class OpenFoamRun:
         fresh_dir(self.case, "fluid.openfoam_case_dir")  # replaces only a case cosim made
         (self.case / "0").mkdir()
         sc, fl = self.scene, self.flume
-        settings = dict(max_courant=self.max_courant)
+        settings = dict(max_courant=self.max_courant, turbulence=self.turbulence)
         foam_case.write_settings(self.case, sc.water, self.end_time, self.window,
                                  functions={}, **settings)
         try:
@@ -150,6 +161,9 @@ class OpenFoamRun:
         for p in fl.walls:
             if p in mesh.patches:
                 functions[f"forces_{p}"] = foam_case.patch_forces([p], w)
+        fields = ("U", "p", "p_rgh", "alpha.water", *turbulence.field_names(self.turbulence))
+        for i, tau in enumerate(self.write_taus):
+            functions[f"writeFields{i}"] = turbulence.write_fields_at(tau, w, fields)
         foam_case.write_settings(self.case, sc.water, self.end_time, w, functions=functions,
                                  **settings)
         self.has_porous = "porous" in mesh.cell_zones
@@ -167,6 +181,8 @@ class OpenFoamRun:
         kinds.update({p: "wall" for p in fl.walls if p in mesh.patches})
         kinds["atmosphere"] = "open"
         foam_case.write_initial_fields(self.case, kinds, alpha, u)
+        turbulence.write_fields(self.case, self.turbulence, kinds,
+                                turbulence.free_stream(sc.wave.depth, sc.water.gravity))
         self.write_metadata()
 
     def write_metadata(self) -> None:
@@ -175,6 +191,8 @@ class OpenFoamRun:
         fl, rep = self.flume, self.mesh_report
         meta = {
             "t_offset_s": self.t_offset, "end_time_s": self.end_time, "window_s": self.window,
+            "turbulence": self.turbulence,
+            "write_times_s": [tau + self.t_offset for tau in self.write_taus],
             "cells": self.n_cells, "near_cell_m": self.sizes.near, "far_cell_m": self.sizes.far,
             "x_in_m": fl.x_in, "x_out_m": fl.x_out, "y_top_m": fl.y_top,
             "overtopping_section": list(fl.section) if fl.section is not None else None,
