@@ -525,7 +525,7 @@ def read_tke(case: Path, time_s: float) -> dict[str, np.ndarray]:
         from services.fluid.models.openfoam.environment import run_tool
 
         run_tool(["postProcess", "-func", "writeCellCentres", "-time", tdir.name], case,
-                 "log.writeCellCentres")
+                 "writeCellCentres")
     k = np.asarray(tdir["k"].internal_field, float)
     c = np.asarray(tdir["C"].internal_field, float).reshape(-1, 3)
     return {"x": c[:, 0], "y": c[:, 1], "k": np.broadcast_to(k, c[:, 0].shape).copy(),
