@@ -26,8 +26,9 @@ assumption (bed slopes up to 1:1; an assumption, not a measurement), and overtop
 (`check_overtopping`): the reduced models end at the caisson face and treat it as infinitely
 high, so where the estimated run-up on the wall (wall_run_up) exceeds the crest freeboard and
 armour units or gauges stand shoreward of the wall, whose loads and readings come from the
-overtopping water, they are refused; only the VOF model carries that water (laminar: no model
-here resolves turbulence).
+overtopping water, they are refused; only the VOF model carries that water (laminar unless
+fluid.turbulence names a RAS model, k-omega SST or k-epsilon; the reduced models have no
+turbulence model, and no envelope here measures the turbulence itself).
 
 The grid a scene gives a model is matched to a measured one: the errors of the finest
 measured grid that is not finer than the scene's stand for it (SGN: fluid.cell_size_m / d;

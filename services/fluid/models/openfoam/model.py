@@ -3,7 +3,9 @@ eta_at, velocity_at, get_state, set_state, plus probe_pressure and close).
 
 One-way only: the mesh does not move with the caisson (DESIGN.md); a two-way scenario is
 refused. Resolution: fluid.resolution (coarse / medium / fine) or the explicit
-fluid.openfoam_near_cell_m / openfoam_far_cell_m (flume.cell_sizes). The flow is laminar.
+fluid.openfoam_near_cell_m / openfoam_far_cell_m (flume.cell_sizes). The flow is laminar
+unless fluid.turbulence names a RAS model (kOmegaSST or kEpsilon: turbulence.py);
+fluid.write_times_s writes the whole fields (k among them) at given scenario times.
 The case is written under <output dir>/openfoam-case so a user can open it in ParaView after
 the run (its log.checkMesh holds the mesh quality).
 """
