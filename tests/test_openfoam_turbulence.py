@@ -138,8 +138,10 @@ def _k(case: Path, time: str) -> np.ndarray:
 
 
 @needs_openfoam
-def test_still_water_stays_still_with_k_omega_sst(tmp_path) -> None:
-    """Water at rest over a block and through a porous zone: no mean shear, so no production:
+@pytest.mark.parametrize("model", turb.RAS_MODELS)
+def test_still_water_stays_still(model: str, tmp_path) -> None:
+    """Water at rest over a block and through a porous zone: no mean shear, so no production
+(the expected answer):
     k stays finite, non-negative and at most its seed (it decays), the velocity stays under
     1 cm/s; the fields are written at the asked time and read_tke finds them by scenario
     time (OpenFOAM time + the case's t_offset)."""
@@ -148,7 +150,7 @@ def test_still_water_stays_still_with_k_omega_sst(tmp_path) -> None:
     from orchestrator.studies.paper import read_tke
 
     case = tmp_path / "still"
-    _tank(case, "kOmegaSST", "still")
+    _tank(case, model, "still")
     _run(case)
     k0 = turb.free_stream(0.5, 9.81).k
     for time in ("0.5", "1"):
@@ -158,19 +160,20 @@ def test_still_water_stays_still_with_k_omega_sst(tmp_path) -> None:
     u = np.asarray(FoamFieldFile(case / "1" / "U").internal_field, float)
     alpha = np.asarray(FoamFieldFile(case / "1" / "alpha.water").internal_field, float)
     assert np.abs(u[alpha > 0.5]).max() < 0.01
-    assert "kOmegaSST" in (case / "log.interFoam").read_text()
+    assert f"Selecting RAS turbulence model {model}" in (case / "log.interFoam").read_text()
     f = read_tke(case, 10.5)
     assert float(f["time_s"]) == pytest.approx(10.5)
     assert f["k"].shape == f["x"].shape and np.allclose(f["k"], _k(case, "0.5"))
 
 
 @needs_openfoam
-def test_collapsing_column_produces_turbulence_with_k_epsilon(tmp_path) -> None:
+@pytest.mark.parametrize("model", turb.RAS_MODELS)
+def test_collapsing_column_produces_turbulence(model: str, tmp_path) -> None:
     """A 0.6 m water column collapsing onto the block and through the porous zone: sheared
     flow, so k grows far above its seed (the model is switched on and coupled), and stays
     finite and non-negative; the block's wall function and the porous drag run with it."""
     case = tmp_path / "column"
-    _tank(case, "kEpsilon", "column")
+    _tank(case, model, "column")
     _run(case)
     k0 = turb.free_stream(0.5, 9.81).k
     k = _k(case, "1")
@@ -224,3 +227,40 @@ def test_a_scenario_run_writes_k_at_the_asked_scenario_time(tmp_path) -> None:
     assert float(f["time_s"]) == pytest.approx(2.0, abs=1e-6)
     assert f["k"].size == model.run.n_cells
     assert np.all(np.isfinite(f["k"])) and f["k"].min() >= 0.0
+
+
+@needs_openfoam
+def test_the_paper_case_gives_every_patch_a_turbulence_condition(tmp_path) -> None:
+    """The paper scene (caisson, six units, porous layer) prepared with k-epsilon on 0.5 m
+    cells at the structure (2 m far away), without running it: k, epsilon and nut name
+    every patch of the mesh's boundary file (wall functions on the caisson and the units),
+    and the field write at
+    scenario time 24 s (the paper's Fig. 14) is a writeObjects function at OpenFOAM time
+    24 - t_offset that writes k."""
+    from foamlib import FoamFile
+
+    from services.fluid.models.openfoam.flume import cell_sizes
+    from services.fluid.models.openfoam.run import OpenFoamRun
+
+    scene = load_scene(PAPER, ["coupling.duration_s=25.0", "fluid.openfoam_near_cell_m=0.5",
+                               "fluid.openfoam_far_cell_m=2.0",
+                               'fluid.turbulence="kEpsilon"', "fluid.write_times_s=[24.0]"])
+    run = OpenFoamRun(scene, tmp_path / "case", cell_sizes(scene), 0.1, 25.0)
+    run.prepare()
+    case = run.case
+    boundary = FoamFile(case / "constant/polyMesh/boundary")[None]
+    patches = {name for name, _ in boundary}
+    blocks = [p for p in run.flume.walls if p in patches]  # unit2 may be sealed in
+    assert {"caisson", "unit1", "unit6", "atmosphere", "inlet"} <= patches
+    walls = {"k": "kqRWallFunction", "epsilon": "epsilonWallFunction",
+             "nut": "nutkWallFunction"}
+    for name, wall in walls.items():
+        bf = FoamFile(case / "0" / name)["boundaryField"]
+        assert set(bf) == patches, name
+        for b in blocks:
+            assert bf[b]["type"] == wall
+    assert not (case / "0/omega").exists()
+    fo = FoamFile(case / "system/controlDict")["functions", "writeFields0"]
+    assert fo["writeInterval"] == pytest.approx(24.0 - run.t_offset)
+    assert "k" in fo["objects"] and "epsilon" in fo["objects"]
+    assert (case / "constant/fvOptions").exists()  # the porous drag stays on
