@@ -184,7 +184,7 @@ def test_collapsing_column_produces_turbulence(model: str, tmp_path) -> None:
 
 def test_write_times_outside_the_run_are_refused() -> None:
     """A field write time before OpenFOAM's start (the wave's start time) or after the end
-    is a scenario error naming fluid.write_times_s."""
+    is a scenario error naming fluid.write_times_s; the run's last time is accepted."""
     from services.fluid.models.openfoam.flume import cell_sizes
     from services.fluid.models.openfoam.run import OpenFoamRun
 
@@ -195,6 +195,9 @@ def test_write_times_outside_the_run_are_refused() -> None:
         with pytest.raises(ScenarioError) as err:
             OpenFoamRun(scene, Path("/nonexistent"), cell_sizes(scene), 0.1, 25.0)
         assert err.value.key == "fluid.write_times_s"
+    scene = load_scene(PAPER, ["coupling.duration_s=25.0", "fluid.write_times_s=[7.0, 25.0]"])
+    run = OpenFoamRun(scene, Path("/nonexistent"), cell_sizes(scene), 0.1, 25.0)
+    assert run.write_taus == pytest.approx([7.0 - run.t_offset, 25.0 - run.t_offset])
 
 
 @needs_openfoam

@@ -90,7 +90,7 @@ class OpenFoamRun:
         self.turbulence = fs.turbulence
         self.write_taus = [t - self.t_offset for t in fs.write_times_s]
         for t, tau in zip(fs.write_times_s, self.write_taus, strict=True):
-            if not 0.0 < tau <= self.end_time - window:
+            if not 0.0 < tau <= self.end_time - window + 1e-9 * self.end_time:
                 raise ScenarioError(
                     "fluid.write_times_s", f"{t:g} s is outside the OpenFOAM run, which "
                     f"covers scenario times {self.t_offset:.4g} s (the wave's start) to "
