@@ -204,16 +204,16 @@ def test_write_times_outside_the_run_are_refused() -> None:
 def test_a_scenario_run_writes_k_at_the_asked_scenario_time(tmp_path) -> None:
     """Through the model a user runs (`fluid.turbulence`, `fluid.write_times_s`): the solitary
     wave of wall-flat.toml (a/h = 0.2, 0.1 m cells at the wall, about 4500 cells) with
-    k-omega SST for 1.1 s of OpenFOAM time; the case holds a k field at scenario time 2 s
-    (OpenFOAM time 2 - t_offset), which read_tke reads, finite and non-negative, and the
-    case's metadata names the model."""
+    k-omega SST for 1.1 s of OpenFOAM time; the case holds a k field at scenario times 1.5 s
+    and 2.2 s (OpenFOAM time t - t_offset; 2.2 s is the run's last sample), which read_tke
+    reads, finite and non-negative, and the case's metadata names the model."""
     from orchestrator.studies.paper import read_tke
     from services.fluid.models.openfoam.model import OpenFoamModel
 
     scene = load_scene(ROOT / "scenarios/wall-flat.toml",
                        ["coupling.duration_s=2.2", "coupling.window_s=0.05",
                         "fluid.openfoam_near_cell_m=0.1", "fluid.openfoam_far_cell_m=0.2",
-                        'fluid.turbulence="kOmegaSST"', "fluid.write_times_s=[2.0]"])
+                        'fluid.turbulence="kOmegaSST"', "fluid.write_times_s=[1.5, 2.2]"])
     case = tmp_path / "case"
     model = OpenFoamModel(scene, case_dir=case)
     try:
@@ -225,11 +225,13 @@ def test_a_scenario_run_writes_k_at_the_asked_scenario_time(tmp_path) -> None:
     finally:
         model.close()
     meta = json.loads((case / "cosim-case.json").read_text())
-    assert meta["turbulence"] == "kOmegaSST" and meta["write_times_s"] == [2.0]
-    f = read_tke(case, 2.0)
-    assert float(f["time_s"]) == pytest.approx(2.0, abs=1e-6)
-    assert f["k"].size == model.run.n_cells
-    assert np.all(np.isfinite(f["k"])) and f["k"].min() >= 0.0
+    assert meta["turbulence"] == "kOmegaSST"
+    assert meta["write_times_s"] == pytest.approx([1.5, 2.2])
+    for t_write in (1.5, 2.2):  # 2.2 s is the last sample: close() lets its write finish
+        f = read_tke(case, t_write)
+        assert float(f["time_s"]) == pytest.approx(t_write, abs=1e-6)
+        assert f["k"].size == model.run.n_cells
+        assert np.all(np.isfinite(f["k"])) and f["k"].min() >= 0.0
 
 
 @needs_openfoam

@@ -96,6 +96,7 @@ class OpenFoamRun:
                     f"covers scenario times {self.t_offset:.4g} s (the wave's start) to "
                     f"{self.t_offset + self.end_time - window:.4g} s")
         self._proc: subprocess.Popen | None = None
+        self._tau_read = 0.0  # latest OpenFOAM time a sample was read at
         self.n_cells = 0
 
     # Case set-up -----------------------------------------------------------------------
@@ -293,6 +294,7 @@ class OpenFoamRun:
         if tau <= 1e-9 * max(self.window, 1.0):
             return self.still(t)
         rows = self._wait(tau)
+        self._tau_read = max(self._tau_read, tau)
         k = 0
         p_faces, a_faces = [], []
         for _name in self._walls:
@@ -325,9 +327,39 @@ class OpenFoamRun:
         return read_force_dat(self.case / "postProcessing" / f"forces_{patch}" / "0" /
                               "force.dat")
 
+    def _solver_time(self) -> float:
+        """The last `Time = ` interFoam logged (-1 before the first step)."""
+        log = self.case / "log.interFoam"
+        try:
+            with open(log, "rb") as fh:
+                fh.seek(max(0, log.stat().st_size - 8192))
+                tail = fh.read().decode(errors="replace")
+        except OSError:
+            return -1.0
+        times = [ln[7:] for ln in tail.splitlines() if ln.startswith("Time = ")]
+        try:
+            return float(times[-1]) if times else -1.0
+        except ValueError:
+            return -1.0
+
+    def _finish_writes(self, limit_s: float = 60.0) -> None:
+        """Let interFoam finish the field writes (fluid.write_times_s) due by the last sample
+        read: they happen in the step that also writes that sample, so a stop right after it
+        could cut a time folder short. interFoam logs the next `Time = ` only once the step's
+        function objects have run."""
+        due = [tau for tau in self.write_taus if tau <= self._tau_read + 1e-6 * self.window]
+        proc = self._proc
+        if not due or proc is None:
+            return
+        deadline = time.monotonic() + limit_s
+        while (proc.poll() is None and self._solver_time() <= max(due)
+               and time.monotonic() < deadline):
+            time.sleep(0.05)
+
     def close(self) -> None:
         proc = self._proc
         if proc is not None and proc.poll() is None:
+            self._finish_writes()
             proc.send_signal(signal.SIGTERM)
             try:
                 proc.wait(5)
