@@ -209,6 +209,7 @@ def _task(name: str) -> Callable[[Spec], tuple[bool, str, str]]:
 def execute(spec: Spec) -> dict[str, Any]:
     """Run one variant in a worker; never raises (a failure is a row with its error)."""
     t0 = time.perf_counter()
+    code = code_version()  # the code the run starts with (a commit landing during it is not)
     folder = Path(spec.folder)
     fn = run_cosim_subprocess if spec.isolate and spec.task == COSIM_RUN else _task(spec.task)
     try:
@@ -223,7 +224,7 @@ def execute(spec: Spec) -> dict[str, Any]:
         summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
     record = {"values": spec.values, "hash": spec.hash, "options": spec.options,
               "status": "completed" if ok else "failed", "error": error, "wall_s": wall,
-              "code": code_version()}
+              "code": code}
     (folder / VARIANT_FILE).write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
     return {**record, "summary": summary}
 
