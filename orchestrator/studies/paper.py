@@ -270,10 +270,15 @@ def section_iwh(ctx: Context, slopes=PAPER_SLOPES) -> Section:
                else "is not monotonic")
         crest = _freeboard(ctx)
         above = [o for o in good if crest is not None and o["iwh_max_m"] > crest]
-        if above:
+        reduced = [m for m in models if m != "openfoam"]
+        if above and reduced:
             lines += ["", f"In {len(above)} of {len(good)} runs IWH_max is above the caisson "
                       f"crest ({crest:.2f} m above still water): that water would overtop, "
-                      "which this model does not represent."]
+                      f"which {', '.join(reduced)} does not represent."]
+        elif above:
+            lines += ["", f"In {len(above)} of {len(good)} runs IWH_max is above the caisson "
+                      f"crest ({crest:.2f} m above still water): the water column at the gauge "
+                      "includes the run-up jet along the wall, which overtops the caisson."]
         vals = [o["iwh_max_m"] for o in good]
         mound = _mound_note(ctx)
         lines += ["", f"Ours differs from the paper's points by {min(diffs):+.2f} to "
@@ -283,7 +288,10 @@ def section_iwh(ctx: Context, slopes=PAPER_SLOPES) -> Section:
                   f"{mound}. Why they may differ: the paper does not give its "
                   "mound height, berm widths or where it reads IWH_max; our scene states "
                   "its own (scenarios/paper-caisson.toml), and the model here is "
-                  f"{', '.join(models)}, not the paper's VARANS/VOF with turbulence."]
+                  f"{', '.join(models)}" + (" (interFoam VOF with the scenario's porous law and "
+                                            "turbulence setting)" if "openfoam" in models
+                                            else "") + ", not the paper's VARANS with "
+                  "k-epsilon."]
     return Section("IWH_max against the seaward slope (Fig. 12-13, Eq. 28)", bool(good),
                    "\n".join(lines), "" if good else "no run completed",
                    [fig], {"ours": ours, "paper_check": check, "paper_fit": paper_fit,
