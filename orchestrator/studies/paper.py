@@ -545,6 +545,7 @@ def section_cohesion(ctx: Context) -> Section:
              "|---|---|---|---|---|"]
     data: dict[str, Any] = {}
     hists: dict[str, dict] = {}
+    notes: list[str] = []
     for shape in COHESION_SHAPES:
         folders, why = _cohesion_runs(ctx, shape)
         if folders is None:
@@ -565,6 +566,14 @@ def section_cohesion(ctx: Context) -> Section:
         show = [n for n in ("unit2", "unit5") if n in a] + ([moved] if moved not in
                                                               ("unit2", "unit5") else [])
         data[shape] = {"loads": loads}
+        bonded = json.loads((folders[cases[1]] / "summary.json").read_text()).get("bonds") or {}
+        if bonded:
+            data[shape]["bonds"] = {k: bonded.get(k) for k in ("bonds", "intact")} | {
+                "failed": len(bonded.get("failed") or []),
+                "joints": len(bonded.get("joints") or [])}
+            b = data[shape]["bonds"]
+            notes.append(f"{shape}: {b['bonds']} bonds on {b['joints']} joints, "
+                         f"{b['failed']} failed during the run")
         for n in show:
             m0, m1 = max(a[n]), max(b[n])
             red = 100 * (1 - m1 / m0) if m0 > 0 else float("nan")
@@ -591,6 +600,14 @@ def section_cohesion(ctx: Context) -> Section:
              "row": "one row from the caisson's rear face"}.get(layout.layout, layout.layout)
     if layout.positions_m is not None:
         order = "in the order of armour.positions_m"
+    if notes:
+        lines += ["", "Bonds with C = 2 MPa, sigma_t = 0.7 MPa: " + "; ".join(notes) + ". "
+                  "A bond holds while its joint's tension stays under sigma_t L and its "
+                  "shear under C L + sigma_n L tan(phi) (L the bond length); a bond that "
+                  "never fails leaves the bonded units only the elastic give of their contact "
+                  "springs, so the reduction with cohesion is then close to 100%. The paper's "
+                  "unit 2 still moved 1.2 m with cohesion, so its bonds (or its cohesion "
+                  "model, which it does not state) must have let go."]
     lines += ["", "Steady from: the first time after which the displacement stays within "
               "1 cm of its final value.", "",
               f"Units are numbered as the scene builds them ({order}); the paper's "
