@@ -108,6 +108,7 @@ class Context:
     fluid: str
     progress: bool | None
     say: Callable[[str], None]
+    rows: list[dict[str, Any]] = field(default_factory=list)  # every run the sections used
 
     def sweep(self, name: str, axes, extra: list[str] | None = None):
         """Every combination of `axes` as runs in work/name."""
@@ -125,8 +126,10 @@ class Context:
     def run(self, name: str, variants):
         from orchestrator.studies.sweep import run_sweep
 
-        return run_sweep(self.scenario, variants, self.work / name, self.pool,
-                         progress=self.progress, meta={"study": f"paper: {name}"})
+        res = run_sweep(self.scenario, variants, self.work / name, self.pool,
+                        progress=self.progress, meta={"study": f"paper: {name}"})
+        self.rows += [{**r, "sweep": name} for r in res.rows]
+        return res
 
 
 def resolution_overrides(scenario: Path, extra: list[str], fluid: str, resolution: str
@@ -795,6 +798,20 @@ def make_report(scenario: str | Path, out: str | Path, work: str | Path, pool,
              f"Made by `{command or 'cosim study paper'}` in {wall:.0f} s wall "
              f"({pool.label}); resolution {resolution}, fluid model `{fluid}`; base scenario "
              f"`{scenario}`" + (f" with {', '.join(extra or [])}" if extra else "") + ".", ""]
+    if ctx.rows:
+        import os
+        from collections import Counter
+
+        from orchestrator.studies.sweep import cost
+
+        c = cost(ctx.rows)
+        codes = Counter(r.get("code") or "unknown" for r in ctx.rows)
+        lines += [f"The runs behind it: {c['runs']} ({c['reused']} reused from an earlier "
+                  f"invocation), {c['runs_wall_s']:.0f} s of wall time summed over them, "
+                  "each on one core; the code each run started with: "
+                  + ", ".join(f"{k} ({n} runs)" for k, n in sorted(codes.items()))
+                  + f" ('+': uncommitted changes). Load average {os.getloadavg()[0]:.1f} "
+                  "when written.", ""]
     skipped = [n for n in SECTIONS if n not in sections]
     if skipped:
         lines += [f"Not requested in this invocation (`--only`): {', '.join(skipped)}.", ""]
@@ -823,6 +840,8 @@ def make_report(scenario: str | Path, out: str | Path, work: str | Path, pool,
 
     (out / "report.json").write_text(json.dumps(plain({
         "command": command, "wall_s": wall, "resolution": resolution, "fluid": fluid,
+        "runs": [{k: r.get(k) for k in ("sweep", "folder", "status", "reused",
+                                        "wall_s_variant", "code")} for r in ctx.rows],
         "sections": [{"title": s.title, "computed": s.computed, "reason": s.reason,
                       "figures": s.figures, "data": s.data} for s in done]}), indent=1) + "\n",
         encoding="utf-8")

@@ -258,6 +258,7 @@ def make_row(r: Resolved, result: dict[str, Any], reused: bool) -> dict[str, Any
     row["fluid_model"] = r.model
     row["cores"] = r.cores
     row["wall_s_variant"] = result.get("wall_s")
+    row["code"] = result.get("code", "")
     for k, v in flatten(result.get("summary") or {}).items():
         row.setdefault(k, v)
     return row
