@@ -677,7 +677,8 @@ def tke_stats(f: dict[str, np.ndarray], box: tuple[float, float, float, float]) 
 
 
 def plot_tke(path: Path, fields: dict[str, dict[str, np.ndarray]],
-             box: tuple[float, float, float, float]) -> None:
+             box: tuple[float, float, float, float],
+             solids: list[np.ndarray] | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -690,6 +691,8 @@ def plot_tke(path: Path, fields: dict[str, dict[str, np.ndarray]],
                             cmap="inferno")
         ax.set_xlim(box[0], box[1])
         ax.set_ylim(box[2], box[3])
+        for v in solids or []:
+            ax.fill(v[:, 0], v[:, 1], color="0.6", lw=0.3, ec="0.3", zorder=3)
         ax.set_title(f"TKE k, {lab}", fontsize=9)
         ax.set_aspect("equal")
         fig.colorbar(tc, ax=ax, label="k (m2/s2)")
@@ -747,25 +750,42 @@ def section_tke(ctx: Context) -> Section:
         return Section(title, False, "", "runs failed: " + "; ".join(r["error"] for r in failed))
     wall = scene.wall
     box = (wall.x - 30.0, wall.x + wall.width + 20.0, 0.0, wall.y_top + 6.0)
+    parts = {"whole": box, "seaward": (box[0], wall.x, box[2], box[3]),
+             "shoreward": (wall.x + wall.width, box[1], box[2], box[3])}
     fields, stats = {}, {}
     for r in res.rows:
         lab = f"porous layer {r['porous_layer.thickness_m']:g} m"
         case = ctx.work / "tke" / r["folder"] / "openfoam-case"
         fields[lab] = read_tke(case, TKE_TIME_S)
-        stats[lab] = tke_stats(fields[lab], box)
+        stats[lab] = {part: tke_stats(fields[lab], b) for part, b in parts.items()}
     fig = "tke.png"
-    plot_tke(ctx.out / fig, fields, box)
-    means = [stats[lab]["mean_m2_s2"] for lab in fields]
-    falls = all(b < a for a, b in itertools.pairwise(means))
+    solids = [b.vertices for b in scene.blocks if b.kind in ("caisson", "mound", "armour")]
+    plot_tke(ctx.out / fig, fields, box, solids)
     lines = ["Thicknesses are ours (1, 2, 3 m): the paper's Fig. 14 values are not in its "
-             f"text. Turbulence model: {model_name} (the paper's is k-epsilon).", "",
-             "| porous layer | mean k near the structure (m2/s2) | max k (m2/s2) |",
-             "|---|---|---|"]
-    lines += [f"| {lab} | {s['mean_m2_s2']:.3g} | {s['max_m2_s2']:.3g} |"
-              for lab, s in stats.items()]
-    lines += ["", f"Paper: the thicker the layer, the lower the TKE — ours "
-              f"{'agrees' if falls else 'does not agree'} (mean k in x = {box[0]:.0f}.."
-              f"{box[1]:.0f} m).", "", f"![TKE]({fig})"]
+             f"text. Turbulence model: {model_name} (the paper's is k-epsilon). Means are "
+             "over the cells in each box (not weighted by cell size); seaward: "
+             f"x = {box[0]:.0f}..{wall.x:.0f} m, in front of the caisson over the porous "
+             f"layer; shoreward: x = {wall.x + wall.width:.0f}..{box[1]:.0f} m, where the "
+             "overtopping water plunges.", "",
+             "| porous layer | mean k, whole (m2/s2) | max k, whole | mean k, seaward | "
+             "max k, seaward | mean k, shoreward | max k, shoreward |",
+             "|---|---|---|---|---|---|---|"]
+    lines += [f"| {lab} | " + " | ".join(f"{s[p]['mean_m2_s2']:.3g} | {s[p]['max_m2_s2']:.3g}"
+                                         for p in parts) + " |" for lab, s in stats.items()]
+
+    def trend(part: str, what: str) -> str:
+        v = [stats[lab][part][what] for lab in fields]
+        if all(b < a for a, b in itertools.pairwise(v)):
+            return "falls"
+        return "grows" if all(b > a for a, b in itertools.pairwise(v)) else "is not monotonic"
+
+    told = "; ".join(f"{what.split('_')[0]} k {part}: {trend(part, what)}"
+                     for part in parts for what in ("mean_m2_s2", "max_m2_s2"))
+    agrees = trend("whole", "mean_m2_s2") == "falls"
+    lines += ["", f"Paper: the thicker the layer, the lower the TKE intensity. Ours, as the "
+              f"layer thickens: {told}. On the paper's measure as we read it (mean k over the "
+              f"whole box) ours {'agrees' if agrees else 'does not agree'}.", "",
+              f"![TKE]({fig})"]
     return Section(title, True, "\n".join(lines), figures=[fig], data={"stats": stats})
 
 
