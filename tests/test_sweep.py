@@ -202,3 +202,32 @@ def test_unfinished_variant_is_rerun_and_foreign_folder_refused(tmp_path, capsys
     assert cosim(argv) == 2
     assert "not made by cosim sweep" in capsys.readouterr().err
     assert (folder / "mine.txt").read_text() == "keep"
+
+
+def test_completed_run_is_reused_by_its_stored_scenario_and_never_deleted(tmp_path):
+    """A completed variant is reused when the scenario it stored matches, even if the hash
+    its variant.json recorded is stale (the schema gained a key with a default since); a
+    completed run of another scenario in the variant's folder is moved aside, not deleted."""
+    out = tmp_path / "s"
+    argv = ["sweep", SCENARIO, "--fluid", "sgn", *SGN_ANYWAY, "--set", "coupling.duration_s=0.2",
+            "--vary", "coupling.window_s=0.1", "--no-progress", "--workers", "1",
+            "--out", str(out)]
+    assert cosim(argv) == 0
+    (row,) = _rows(out)
+    folder = out / row["folder"]
+    rec = json.loads((folder / "variant.json").read_text())
+    (folder / "variant.json").write_text(json.dumps({**rec, "hash": "stale"}))
+    assert cosim(argv) == 0
+    (row,) = _rows(out)
+    assert row["reused"]
+    # the folder now holds a completed run of another scenario (its stored scenario differs)
+    text = (folder / "scenario.toml").read_text()
+    (folder / "scenario.toml").write_text(text.replace("name = \"paper-caisson\"",
+                                                       "name = \"another\"", 1))
+    mcap = (folder / "run.mcap").read_bytes()
+    assert cosim(argv) == 0
+    (row,) = _rows(out)
+    assert row["status"] == "completed" and not row["reused"]
+    aside = folder.with_name(folder.name + ".replaced-1")
+    assert (aside / "run.mcap").read_bytes() == mcap
+    assert "another" in (aside / "scenario.toml").read_text()

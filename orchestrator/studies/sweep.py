@@ -118,13 +118,16 @@ def completed(r: Resolved, options: dict[str, Any] | None = None,
     options): for a `cosim run`, the hash of the scenario.toml the run stored there is the
     variant's; a task that adds settings of its own (the stability maps) is judged by the
     hash its variant.json recorded."""
-    if r.error or ((task or COSIM_RUN) == COSIM_RUN and stored_hash(r.folder) != r.hash):
+    run = (task or COSIM_RUN) == COSIM_RUN
+    if r.error or (run and stored_hash(r.folder) != r.hash):
         return False
     try:
         record = json.loads((r.folder / VARIANT_FILE).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return False
-    return (record.get("status") == "completed" and record.get("hash") == r.hash
+    # a cosim run is judged by the scenario it stored, read with today's schema (the hash
+    # its variant.json recorded goes stale when the schema gains a key with a default)
+    return (record.get("status") == "completed" and (run or record.get("hash") == r.hash)
             and record.get("options", {}) == (options or {})
             and (r.folder / "summary.json").is_file())
 
@@ -378,15 +381,28 @@ class SweepResult:
 
 
 def _prepare(r: Resolved, log: Callable[[str], None]) -> None:
-    """Clear a folder an earlier sweep left for this variant with another scenario (or a
-    failed run), so the run starts in an empty folder; refuse one the sweep did not make."""
+    """Clear a folder an earlier sweep left for this variant with a failed or unfinished run,
+    so the run starts in an empty folder; a completed run of another scenario is moved
+    aside (FOLDER.replaced-N), never deleted: it is computed work. A folder the sweep did not
+    make is refused."""
     if not r.folder.exists():
         return
     if not (r.folder / VARIANT_FILE).is_file():
         raise ScenarioError("--out", f"{r.folder} exists and was not made by cosim sweep; "
                             "choose another --out or move it away")
-    log(f"rerunning {r.folder.name} (its stored run is failed, unfinished or of another "
-        "scenario)")
+    try:
+        status = json.loads((r.folder / VARIANT_FILE).read_text(encoding="utf-8")).get("status")
+    except (OSError, ValueError):
+        status = None
+    if status == "completed":
+        n = 1
+        while (aside := r.folder.with_name(f"{r.folder.name}.replaced-{n}")).exists():
+            n += 1
+        r.folder.rename(aside)
+        log(f"rerunning {r.folder.name}: its completed run is of another scenario, kept as "
+            f"{aside.name}")
+        return
+    log(f"rerunning {r.folder.name} (its stored run is failed or unfinished)")
     shutil.rmtree(r.folder)
 
 
