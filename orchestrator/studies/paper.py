@@ -574,9 +574,9 @@ def section_cohesion(ctx: Context) -> Section:
             data[shape]["bonds"] = {k: bonded.get(k) for k in ("bonds", "intact")} | {
                 "failed": len(bonded.get("failed") or []),
                 "joints": len(bonded.get("joints") or [])}
-            b = data[shape]["bonds"]
-            notes.append(f"{shape}: {b['bonds']} bonds on {b['joints']} joints, "
-                         f"{b['failed']} failed during the run")
+            made = data[shape]["bonds"]
+            notes.append(f"{shape}: {made['bonds']} bonds on {made['joints']} joints, "
+                         f"{made['failed']} failed during the run")
         for n in show:
             m0, m1 = max(a[n]), max(b[n])
             red = 100 * (1 - m1 / m0) if m0 > 0 else float("nan")
