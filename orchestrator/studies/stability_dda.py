@@ -246,7 +246,9 @@ def measures(trace: Trace, stats: dict[str, int], weight_size: float) -> dict[st
     """The run's numbers the classes are drawn from."""
     e = np.array(trace.kinetic) + np.array(trace.potential) + np.array(trace.springs)
     w = np.array(trace.work)
-    resid = e - w
+    # E(t) - E(0) - W(t), E(0) at the first window's end: the springs already hold the
+    # settled blocks' weight when the run starts (dda.settle_s), which is not a growth
+    resid = (e - e[0]) - (w - w[0]) if e.size else e
     scale = max([float(np.abs(a).max()) for a in (np.array(trace.kinetic),
                                                    np.array(trace.potential),
                                                    np.array(trace.springs), w) if a.size]
