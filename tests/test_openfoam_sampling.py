@@ -14,13 +14,7 @@ from services.fluid.models.openfoam.sampling import perimeter_openings, piezomet
 from services.scene import load_scene
 
 RHO, G = 1025.0, 9.81
-
-
-def _scene_and_lengths():
-    scene = load_scene("scenarios/paper-caisson.toml")
-    lens = {i: np.hypot(*np.diff(np.vstack([b.vertices, b.vertices[:1]]), axis=0).T)
-            for i, b in enumerate(scene.blocks)}
-    return scene, lens
+PAPER = "scenarios/paper-caisson.toml"
 
 
 def _top_only(scene) -> np.ndarray:
@@ -32,10 +26,10 @@ def _top_only(scene) -> np.ndarray:
 def test_buried_faces_carry_exact_hydrostatics_in_a_still_pool() -> None:
     """Every probe of every loaded block gets rho g (d - y) when only the upward faces are
     sampled, whatever its depth below the openings: the units keep their buoyancy."""
-    scene, lens = _scene_and_lengths()
+    scene = load_scene(PAPER)
     pr = scene.probes
     sampled = _top_only(scene)
-    pair, w = perimeter_openings(pr, sampled, lens)
+    pair, w = perimeter_openings(pr, sampled, scene.blocks)
     assert np.all(pair[~sampled, 0] >= 0) and np.all(pair[sampled, 0] == -1)
     still = scene.water.still_level
     p_exact = RHO * G * (still - pr.points[:, 1])
@@ -48,10 +42,10 @@ def test_openings_are_the_own_blocks_nearest_sampled_probes_along_the_perimeter(
     """A buried probe's openings belong to its own block, one on each side along the
     perimeter, and the weight is the perimeter distance to the first over the distance
     between them: half-way round gets the mean head of the two."""
-    scene, lens = _scene_and_lengths()
+    scene = load_scene(PAPER)
     pr = scene.probes
     sampled = _top_only(scene)
-    pair, w = perimeter_openings(pr, sampled, lens)
+    pair, w = perimeter_openings(pr, sampled, scene.blocks)
     buried = np.flatnonzero(pair[:, 0] >= 0)
     assert np.all(pr.block[pair[buried, 0]] == pr.block[buried])
     assert np.all(pr.block[pair[buried, 1]] == pr.block[buried])
@@ -73,8 +67,8 @@ def test_openings_are_the_own_blocks_nearest_sampled_probes_along_the_perimeter(
 def test_an_enclosed_block_has_no_openings() -> None:
     """A block none of whose probes is sampled gets no opening pair (the sampler falls back
     to the nearest wetted face for it)."""
-    scene, lens = _scene_and_lengths()
+    scene = load_scene(PAPER)
     pr = scene.probes
     sampled = _top_only(scene) & (pr.block != scene.block_index("unit3"))
-    pair, _ = perimeter_openings(pr, sampled, lens)
+    pair, _ = perimeter_openings(pr, sampled, scene.blocks)
     assert np.all(pair[pr.block == scene.block_index("unit3"), 0] == -1)

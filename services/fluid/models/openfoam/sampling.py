@@ -57,19 +57,19 @@ def _unit_normals(seg: np.ndarray) -> np.ndarray:
     return n / np.maximum(np.hypot(*n.T), 1e-300)[:, None]
 
 
-def perimeter_openings(probes, sampled: np.ndarray, edge_lengths: dict[int, np.ndarray]
-                       ) -> tuple[np.ndarray, np.ndarray]:
+def perimeter_openings(probes, sampled: np.ndarray, blocks) -> tuple[np.ndarray, np.ndarray]:
     """For every probe that is not sampled, the nearest sampled probes of its own block on
     either side along the block's perimeter (its clearance's two openings) and the weight of
     the second one (perimeter distance): (n, 2) indices (-1 where the block has no sampled
-    probe, or for a sampled probe) and (n,) weights. edge_lengths[b]: edge lengths of block
-    b in edge order."""
+    probe, or for a sampled probe) and (n,) weights. `blocks`: the scene's blocks, whose
+    edges the probes' (block, edge, t) refer to."""
     n = probes.count
     pair = np.full((n, 2), -1, dtype=int)
     weight = np.zeros(n)
     for b in np.unique(probes.block):
         mine = np.flatnonzero(probes.block == b)
-        lens = edge_lengths[int(b)]
+        v = blocks[int(b)].vertices
+        lens = np.hypot(*(np.roll(v, -1, axis=0) - v).T)  # edge k: vertex k to k + 1
         start = np.concatenate([[0.0], np.cumsum(lens)[:-1]])
         perimeter = float(lens.sum())
         arc = start[probes.edge[mine]] + probes.t[mine] * lens[probes.edge[mine]]
@@ -164,9 +164,7 @@ class ProbeSampling:
                     w = float(np.clip(s / span, 0.0, 1.0)) if abs(span) > 1e-12 else 0.0
             refs[k] = (slot(p, f), slot(p, g if w > 0 else f), w)
         # Buried probes: between their clearance's openings, else the nearest wetted face.
-        lens = {i: np.hypot(*np.diff(np.vstack([b.vertices, b.vertices[:1]]), axis=0).T)
-                for i, b in enumerate(scene.blocks)}
-        self.between, self.between_w = perimeter_openings(pr, self.sampled, lens)
+        self.between, self.between_w = perimeter_openings(pr, self.sampled, scene.blocks)
         nearest: list[tuple[str, int] | None] = [None] * n
         for k in np.flatnonzero(~self.sampled & (self.between[:, 0] < 0)):
             best = (np.inf, None)
@@ -229,8 +227,7 @@ class ProbeSampling:
 
         out = ((1 - w) * (gauge[i] - hydro(y_i)) + w * (gauge[j] - hydro(y_j)) + hydro(y_q))
         lone = w == 0  # a patch end: the face moved hydrostatically with its mixture density
-        rho = a_i * rho_w + (1 - a_i) * RHO_AIR
-        out = np.where(lone, gauge[i] + rho * g * (y_i - y_q), out)
-        rho_q = np.where(lone, rho, (1 - w) * (a_i * rho_w + (1 - a_i) * RHO_AIR)
-                         + w * (a_j * rho_w + (1 - a_j) * RHO_AIR))
+        rho_i = a_i * rho_w + (1 - a_i) * RHO_AIR
+        out = np.where(lone, gauge[i] + rho_i * g * (y_i - y_q), out)
+        rho_q = (1 - w) * rho_i + w * (a_j * rho_w + (1 - a_j) * RHO_AIR)  # rho_i where lone
         return piezometric_fill(out, rho_q, y_q, self.between, self.between_w, g)
