@@ -137,6 +137,26 @@ def _porous_layer(sc: Scenario, mound: np.ndarray) -> PorousLayer:
 _law = functools.lru_cache(maxsize=256)(porous_law)  # scenes are built often (tests, sweeps)
 
 
+def _too_close(vertices: np.ndarray, obstacles: list, clearance: float) -> bool:
+    """The polygon comes within `clearance` of one of the obstacles (shapely geometries)."""
+    p = Polygon(vertices).buffer(clearance, join_style="mitre")
+    return any(p.intersects(o) for o in obstacles)
+
+
+def _closest_clear(hits, lo: float, hi: float, tol: float) -> float:
+    """Bisect between a position that hits (lo) and one that is clear (hi) until they are
+    within tol; returns the clear end."""
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if hits(mid):
+            lo = mid
+        else:
+            hi = mid
+        if abs(hi - lo) < tol:
+            break
+    return hi
+
+
 def _drop(
     shape: np.ndarray, x: float, obstacles: list[Polygon], gap: float, top: float
 ) -> np.ndarray:
@@ -146,8 +166,7 @@ def _drop(
         return shape + np.array([x, y])
 
     def hits(y: float) -> bool:
-        p = Polygon(placed(y)).buffer(gap, join_style="mitre")
-        return any(p.intersects(o) for o in obstacles)
+        return _too_close(placed(y), obstacles, gap)
 
     size = float(np.ptp(shape[:, 1]))
     hi = top
@@ -160,15 +179,7 @@ def _drop(
         lo -= step
         if lo < -1e4:
             raise ValueError("the unit falls through the scene")
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if hits(mid):
-            lo = mid
-        else:
-            hi = mid
-        if hi - lo < 1e-6 * size:
-            break
-    return placed(hi)
+    return placed(_closest_clear(hits, lo, hi, 1e-6 * size))
 
 
 def _armour_blocks(sc: Scenario, obstacles: list[Polygon]) -> list[np.ndarray]:
@@ -253,7 +264,7 @@ def _slope_units(sc: Scenario, section: np.ndarray, obstacles: list[Polygon],
     seg = np.diff(surf, axis=0)
     seg_len = np.hypot(seg[:, 0], seg[:, 1])
     s_at = np.concatenate([[0.0], np.cumsum(seg_len)])
-    ground = shapely.union_all(obstacles)
+    ground = [shapely.union_all(obstacles)]
     cen = centroid(section)
     base = section - cen                      # centred at the section's centroid
     width = float(np.ptp(base[:, 0]))
@@ -280,20 +291,14 @@ def _slope_units(sc: Scenario, section: np.ndarray, obstacles: list[Polygon],
             def at(lift: float, turned=turned, foot=foot, normal=normal) -> np.ndarray:
                 return turned + foot + normal * (below + lift)
 
-            def hits(v: np.ndarray, others: list[Polygon]) -> bool:
-                p = Polygon(v).buffer(gap / 2.0, join_style="mitre")
-                return p.intersects(ground) or any(p.intersects(o) for o in others)
+            def on_ground(lift: float, at=at) -> bool:
+                return _too_close(at(lift), ground, gap / 2.0)
 
             lo, hi = 0.0, gap
-            while hits(at(hi), []) and hi < 4 * a.size_m:
+            while on_ground(hi) and hi < 4 * a.size_m:
                 lo, hi = hi, 2 * hi
-            for _ in range(60):           # lowest lift that clears the ground by gap/2
-                mid = 0.5 * (lo + hi)
-                lo, hi = (mid, hi) if hits(at(mid), []) else (lo, mid)
-                if hi - lo < 1e-9 * a.size_m:
-                    break
-            v = at(hi)
-            if not hits(v, placed):
+            v = at(_closest_clear(on_ground, lo, hi, 1e-9 * a.size_m))  # lowest clear lift
+            if not _too_close(v, ground + placed, gap / 2.0):
                 break
             s += width / 64.0             # against the unit before it: move on along the ground
         units.append(v)
