@@ -459,10 +459,11 @@ def run_cost(folder: Path, summary: dict[str, Any]) -> dict[str, Any]:
 def slope_resistance(ctx: Context) -> dict[str, dict[str, float]]:
     """Per shape: section area, submerged weight per metre and the resistance of one unit
     on the shoreward slope to sliding down it (Coulomb friction, the scene's mu)."""
-    from services.scene.builder import load_scene
+    from services.scene.geometry import signed_area
+    from services.scene.load import load_scenario
     from services.scene.shapes import unit_section
 
-    base = load_scene(ctx.scenario, ctx.extra).scenario
+    base = load_scenario(ctx.scenario, ctx.extra)
     if base.mound is None or base.armour is None:
         return {}
     theta = math.atan(1.0 / base.mound.shoreward_slope)
@@ -471,9 +472,7 @@ def slope_resistance(ctx: Context) -> dict[str, dict[str, float]]:
     rho_c = base.materials[base.armour.material].density_kg_m3
     out = {}
     for shape in SHAPES:
-        v = unit_section(shape, base.armour.size_m)
-        x, y = v[:, 0], v[:, 1]
-        area = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+        area = abs(signed_area(unit_section(shape, base.armour.size_m)))
         w_sub = (rho_c - rho_w) * g * area
         out[shape] = {"area_m2": area, "submerged_weight_kN": w_sub / 1e3,
                       "slope_resistance_kN": w_sub * (mu * math.cos(theta)
@@ -535,7 +534,7 @@ def _cohesion_runs(ctx: Context, shape: str):
 
 
 def section_cohesion(ctx: Context) -> Section:
-    from services.scene.builder import load_scene
+    from services.scene.load import load_scenario
 
     title = "Cohesion: C = 0 against C = 2 MPa, sigma_t = 0.7 MPa (Fig. 18-19)"
     cases = list(COHESION)
@@ -597,7 +596,7 @@ def section_cohesion(ctx: Context) -> Section:
         hists[shape] = {lab: {k: h[k] for k in ("t", *show)} for lab, h in hist.items()}
     fig = "cohesion_units.png"
     _plot_cohesion(ctx.out / fig, hists)
-    layout = load_scene(ctx.scenario, ctx.extra).scenario.armour
+    layout = load_scenario(ctx.scenario, ctx.extra).armour
     order = {"slope": "one layer from the caisson's rear face along the ground, unit 1 "
              "against the wall", "pyramid": "3-2-1 rows from the caisson's rear face",
              "row": "one row from the caisson's rear face"}.get(layout.layout, layout.layout)
