@@ -179,17 +179,22 @@ def test_openfoam_variants_reserve_fluid_np_cores(tmp_path):
     assert spans["openfoam"] < 0 < spans["sgn"]
 
 
-def test_unfinished_variant_is_rerun_and_foreign_folder_refused(tmp_path, capsys):
-    """A variant folder left by a sweep stopped mid-run (variant.json "started", a partial
-    summary) is replaced; a folder the sweep did not make is never touched."""
-    out = tmp_path / "s"
+def _one_variant_sweep(out: Path) -> tuple[list[str], Path, dict]:
+    """A completed one-variant sweep into `out`: its argv, variant folder and variant.json."""
     argv = ["sweep", SCENARIO, "--fluid", "sgn", *SGN_ANYWAY, "--set", "coupling.duration_s=0.2",
             "--vary", "coupling.window_s=0.1", "--no-progress", "--workers", "1",
             "--out", str(out)]
     assert cosim(argv) == 0
     (row,) = _rows(out)
     folder = out / row["folder"]
-    rec = json.loads((folder / "variant.json").read_text())
+    return argv, folder, json.loads((folder / "variant.json").read_text())
+
+
+def test_unfinished_variant_is_rerun_and_foreign_folder_refused(tmp_path, capsys):
+    """A variant folder left by a sweep stopped mid-run (variant.json "started", a partial
+    summary) is replaced; a folder the sweep did not make is never touched."""
+    out = tmp_path / "s"
+    argv, folder, rec = _one_variant_sweep(out)
     (folder / "variant.json").write_text(json.dumps({**rec, "status": "started"}))
     (folder / "summary.json").write_text("{")
     assert cosim(argv) == 0
@@ -209,13 +214,7 @@ def test_completed_run_is_reused_by_its_stored_scenario_and_never_deleted(tmp_pa
     its variant.json recorded is stale (the schema gained a key with a default since); a
     completed run of another scenario in the variant's folder is moved aside, not deleted."""
     out = tmp_path / "s"
-    argv = ["sweep", SCENARIO, "--fluid", "sgn", *SGN_ANYWAY, "--set", "coupling.duration_s=0.2",
-            "--vary", "coupling.window_s=0.1", "--no-progress", "--workers", "1",
-            "--out", str(out)]
-    assert cosim(argv) == 0
-    (row,) = _rows(out)
-    folder = out / row["folder"]
-    rec = json.loads((folder / "variant.json").read_text())
+    argv, folder, rec = _one_variant_sweep(out)
     (folder / "variant.json").write_text(json.dumps({**rec, "hash": "stale"}))
     assert cosim(argv) == 0
     (row,) = _rows(out)
