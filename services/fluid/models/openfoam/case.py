@@ -161,6 +161,18 @@ def write_hydrostatic_reference(case: Path, level: float) -> None:
            {"dimensions": [0, 1, 0, 0, 0, 0, 0], "value": float(level)})
 
 
+def write_field(path: Path, cls: str, dims: list[int], internal, bcs: dict,
+                empty: str = "frontAndBack") -> None:
+    """One field file (0/<name>): its dimensions, internal value and a boundary condition
+    per patch, the 2D front and back `empty`."""
+    f = FoamFieldFile(path)
+    with f:
+        f["FoamFile"] = {**HEADER, "class": cls, "object": path.name}
+        f.dimensions = dims
+        f.internal_field = internal
+        f.boundary_field = {**bcs, empty: {"type": "empty"}}
+
+
 def write_initial_fields(case: Path, patches: dict[str, str], alpha: np.ndarray,
                          u: np.ndarray, empty: str = "frontAndBack") -> None:
     """0/alpha.water, 0/U, 0/p_rgh. `patches` maps each patch to its kind: "slip" (free-slip
@@ -172,12 +184,7 @@ def write_initial_fields(case: Path, patches: dict[str, str], alpha: np.ndarray,
     zero = case / "0"
 
     def field(name: str, cls: str, dims: list[int], internal, bcs: dict) -> None:
-        f = FoamFieldFile(zero / name)
-        with f:
-            f["FoamFile"] = {**HEADER, "class": cls, "object": name}
-            f.dimensions = dims
-            f.internal_field = internal
-            f.boundary_field = {**bcs, empty: {"type": "empty"}}
+        write_field(zero / name, cls, dims, internal, bcs, empty)
 
     alpha_bc = {"slip": {"type": "zeroGradient"}, "wall": {"type": "zeroGradient"},
                 "open": {"type": "inletOutlet", "inletValue": 0.0, "value": 0.0}}

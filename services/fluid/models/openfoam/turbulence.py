@@ -43,10 +43,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from foamlib import FoamFieldFile
-
 RAS_MODELS = ("kOmegaSST", "kEpsilon")
-TURBULENCE = ("laminar", *RAS_MODELS)
 C_MU = 0.09
 INTENSITY = 1e-3  # of the long-wave speed sqrt(g d)
 LENGTH_OF_DEPTH = 1e-3  # turbulence length scale / still-water depth
@@ -145,17 +142,13 @@ DIMENSIONS = {"k": [0, 2, -2, 0, 0, 0, 0], "omega": [0, 0, -1, 0, 0, 0, 0],
 def write_fields(case: Path, model: str, kinds: dict[str, str], fs: FreeStream,
                  empty: str = "frontAndBack") -> None:
     """0/k, 0/omega or 0/epsilon, 0/nut: uniform free-stream values inside."""
+    from services.fluid.models.openfoam.case import write_field  # case.py imports this module
+
     if model == "laminar":
         return
-    values = {"k": fs.k, "omega": fs.omega, "epsilon": fs.epsilon, "nut": fs.nut}
     for name, bcs in boundary_conditions(model, kinds, fs).items():
-        f = FoamFieldFile(case / "0" / name)
-        with f:
-            f["FoamFile"] = {"version": 2.0, "format": "ascii", "class": "volScalarField",
-                             "object": name}
-            f.dimensions = DIMENSIONS[name]
-            f.internal_field = values[name]
-            f.boundary_field = {**bcs, empty: {"type": "empty"}}
+        write_field(case / "0" / name, "volScalarField", DIMENSIONS[name], getattr(fs, name),
+                    bcs, empty)
 
 
 def write_fields_at(tau: float, window: float, fields: tuple[str, ...]) -> dict:
