@@ -86,7 +86,7 @@ ERRORS = {
             (0.45, -0.119544),
             (0.5, -0.155932),
         ),
-        "openfoam:coarse": ((0.1, 0.0529), (0.2, -0.018412), (0.3, -0.011836), (0.4, -0.019781)),
+        "openfoam:coarse": ((0.1, 0.0529), (0.2, -0.006575), (0.3, -0.011836), (0.4, -0.019781)),
         "openfoam:medium": ((0.2, -0.009876), (0.4, -0.028364)),
     },
     "wall_force": {
@@ -138,7 +138,7 @@ ERRORS = {
             (0.45, -0.033862),
             (0.5, -0.049529),
         ),
-        "openfoam:coarse": ((0.1, -0.105878), (0.2, -0.012352), (0.3, -0.008645), (0.4, -0.013877)),
+        "openfoam:coarse": ((0.1, -0.105878), (0.2, -0.006734), (0.3, -0.008645), (0.4, -0.013877)),
         "openfoam:medium": ((0.2, 0.011811), (0.4, -0.004815)),
     },
     "propagation_height": {
@@ -206,7 +206,7 @@ ERRORS = {
             (0.6, -0.104681),
             (0.7, -0.150974),
         ),
-        "openfoam:coarse": ((0.1, 0.041068), (0.2, -0.014461), (0.3, -0.011083), (0.4, -0.020357)),
+        "openfoam:coarse": ((0.1, 0.041068), (0.2, -0.005587), (0.3, -0.011083), (0.4, -0.020357)),
         "openfoam:medium": ((0.2, -0.008482), (0.4, -0.023647)),
     },
     "propagation_speed": {
@@ -274,7 +274,7 @@ ERRORS = {
             (0.6, -0.007573),
             (0.7, -0.010902),
         ),
-        "openfoam:coarse": ((0.1, -4.4e-05), (0.2, -0.001214), (0.3, -0.000744), (0.4, 0.005632)),
+        "openfoam:coarse": ((0.1, -4.4e-05), (0.2, 0.001523), (0.3, -0.000744), (0.4, 0.005632)),
         "openfoam:medium": ((0.2, 0.001487), (0.4, 0.004087)),
     },
     "beach_runup_nonbreaking": {
@@ -321,10 +321,10 @@ COST = {
         "points": 72,
     },
     "openfoam": {
-        "s_per_cell_step": 3.854637711135896e-06,
-        "s_per_cell_second": 0.0009340886029042313,
-        "courant_factor": 0.6379051184249485,
-        "points": 2,
+        "s_per_cell_step": 3.85040482287588e-06,
+        "s_per_cell_second": 0.0009905777746688218,
+        "courant_factor": 0.5525551739134773,
+        "points": 3,
     },
 }
 # OpenFOAM points measured on an earlier mesh than this checkout's (config, case, a/h or H/d,
@@ -332,7 +332,6 @@ COST = {
 PREVIOUS_MESH = (
     ("openfoam:coarse", "beach", 0.3, "blockMesh flume, dx = 0.2 h, dy = 0.04 h", "9130f1c"),
     ("openfoam:coarse", "wall", 0.1, "blockMesh flume, dx = 0.2 h, dy = 0.04 h", "c115cf4"),
-    ("openfoam:coarse", "wall", 0.2, "blockMesh flume, dx = 0.2 h, dy = 0.04 h", "c115cf4"),
     ("openfoam:medium", "wall", 0.2, "blockMesh flume, dx = 0.1 h, dy = 0.02 h", "9091d50"),
     ("openfoam:medium", "wall", 0.4, "blockMesh flume, dx = 0.1 h, dy = 0.02 h", "9091d50"),
 )
