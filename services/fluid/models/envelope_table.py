@@ -15,6 +15,7 @@ COMMITS = (
     "openfoam:coarse: c115cf4",
     "openfoam:coarse: cf4e2fa",
     "openfoam:coarse: e520071",
+    "openfoam:medium: 5720a58",
     "openfoam:medium: 9091d50",
     "sgn:coarse: 6e260ca",
     "sgn:default: 6e260ca",
@@ -26,6 +27,7 @@ OPENFOAM_MESHES = (
     "openfoam:coarse: fluid.resolution = coarse (openfoam code cf4e2fa)",
     "openfoam:coarse: fluid.resolution = coarse (openfoam code eaa09f5)",
     "openfoam:medium: blockMesh flume, dx = 0.1 h, dy = 0.02 h (openfoam code 07e2328)",
+    "openfoam:medium: fluid.resolution = medium (openfoam code cf4e2fa)",
 )
 CONFIGS = {
     "analytic:default": [],
@@ -87,7 +89,7 @@ ERRORS = {
             (0.5, -0.155932),
         ),
         "openfoam:coarse": ((0.1, 0.0529), (0.2, -0.006575), (0.3, -0.011836), (0.4, -0.019781)),
-        "openfoam:medium": ((0.2, -0.009876), (0.4, -0.028364)),
+        "openfoam:medium": ((0.2, -0.009876), (0.4, -0.014513)),
     },
     "wall_force": {
         "analytic:default": (
@@ -139,7 +141,7 @@ ERRORS = {
             (0.5, -0.049529),
         ),
         "openfoam:coarse": ((0.1, -0.105878), (0.2, -0.006734), (0.3, -0.008645), (0.4, -0.013877)),
-        "openfoam:medium": ((0.2, 0.011811), (0.4, -0.004815)),
+        "openfoam:medium": ((0.2, 0.011811), (0.4, -0.010221)),
     },
     "propagation_height": {
         "analytic:default": (
@@ -207,7 +209,7 @@ ERRORS = {
             (0.7, -0.150974),
         ),
         "openfoam:coarse": ((0.1, 0.041068), (0.2, -0.005587), (0.3, -0.011083), (0.4, -0.020357)),
-        "openfoam:medium": ((0.2, -0.008482), (0.4, -0.023647)),
+        "openfoam:medium": ((0.2, -0.008482), (0.4, -0.013848)),
     },
     "propagation_speed": {
         "analytic:default": (
@@ -275,7 +277,7 @@ ERRORS = {
             (0.7, -0.010902),
         ),
         "openfoam:coarse": ((0.1, -4.4e-05), (0.2, 0.001523), (0.3, -0.000744), (0.4, 0.005632)),
-        "openfoam:medium": ((0.2, 0.001487), (0.4, 0.004087)),
+        "openfoam:medium": ((0.2, 0.001487), (0.4, 0.002602)),
     },
     "beach_runup_nonbreaking": {
         "sgn:coarse": ((0.01, 0.04915), (0.02, 0.162147), (0.03, 0.227382), (0.04, 0.263204)),
@@ -321,10 +323,10 @@ COST = {
         "points": 72,
     },
     "openfoam": {
-        "s_per_cell_step": 3.85040482287588e-06,
-        "s_per_cell_second": 0.0009905777746688218,
-        "courant_factor": 0.5525551739134773,
-        "points": 3,
+        "s_per_cell_step": 3.695122608279172e-06,
+        "s_per_cell_second": 0.0009961870774205948,
+        "courant_factor": 0.6020540987476432,
+        "points": 4,
     },
 }
 # OpenFOAM points measured on an earlier mesh than this checkout's (config, case, a/h or H/d,
@@ -333,5 +335,4 @@ PREVIOUS_MESH = (
     ("openfoam:coarse", "beach", 0.3, "blockMesh flume, dx = 0.2 h, dy = 0.04 h", "9130f1c"),
     ("openfoam:coarse", "wall", 0.1, "blockMesh flume, dx = 0.2 h, dy = 0.04 h", "c115cf4"),
     ("openfoam:medium", "wall", 0.2, "blockMesh flume, dx = 0.1 h, dy = 0.02 h", "9091d50"),
-    ("openfoam:medium", "wall", 0.4, "blockMesh flume, dx = 0.1 h, dy = 0.02 h", "9091d50"),
 )
