@@ -35,6 +35,7 @@ import platform
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -114,6 +115,8 @@ def _openfoam_points(case, kind, key, x, measured, cfgs, rerun, error_of) -> lis
                 print(f"{case}: {label} not in {env.RESULTS.name}: not run")
                 continue
             p, src = found[0], f"bench/results/{env.RESULTS.name}"
+            if p.get("previous_mesh"):  # not this checkout's mesh: the chart says which
+                cfg = replace(cfg, resolution=f"{cfg.resolution}, {p['mesh'].split(',')[0]}")
         out.append(_row(case, cfg, p, error_of(p), src))
         _print(out[-1])
     return out
