@@ -40,16 +40,19 @@ errors validity.py draws the envelopes from, and a cost per cell-step per model 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/envelopes.py [--only analytic,sgn]
         [--openfoam wall,beach] [--merge]
 
-(the OpenFOAM beach point of the committed table came from
+The committed table's OpenFOAM points came from, one point at a time (--at), on the cut-cell
+mesh of this checkout (fluid.resolution): coarse wall a/h = 0.2, 0.3 and 0.4 and medium wall
+a/h = 0.4,
     OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/envelopes.py --only openfoam:coarse
-        --openfoam beach --merge
-and its medium wall points from
+        --openfoam wall --at 0.4 --merge          (and --at 0.3, --at 0.2)
     OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/envelopes.py --only openfoam:medium
-        --openfoam wall --at 0.2,0.4 --merge)
-
-and its coarse wall point at a/h = 0.4 on the cut-cell mesh from
-    OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/envelopes.py --only openfoam:coarse
-        --openfoam wall --at 0.4 --merge)
+        --openfoam wall --at 0.4 --merge
+and, on the blockMesh flume before it (flagged previous_mesh), coarse wall a/h = 0.1 and
+beach H/d = 0.3 (--only openfoam:coarse --openfoam beach --merge) and medium wall a/h = 0.2.
+The cut-cell mesh's cells scale as 1/H^2 (near cells H/24 at medium, sqrt 2 H/24 at coarse),
+so the small waves are the costly points: coarse at a/h = 0.1 meshes to 709,828 cells
+(3.4 s a step on this machine, about 2 h for the point) and medium at 0.2 to about 380,000
+(validity.openfoam_grid; more than an hour): not re-run yet.
 
 --merge keeps the existing JSON's points that are not run this time (OpenFOAM is costly: the
 reduced models can be re-measured alone, and the reverse). The JSON is written after every

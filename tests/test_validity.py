@@ -83,13 +83,16 @@ OPENFOAM_MISSING = unavailable_reason()
 @pytest.mark.slow
 @pytest.mark.skipif(OPENFOAM_MISSING is not None and not os.environ.get("CI"),
                     reason=f"OpenFOAM: {OPENFOAM_MISSING}")
-@pytest.mark.parametrize("a", [0.2, 0.4])
+@pytest.mark.parametrize("a", [0.3, 0.4])
 def test_fresh_openfoam_run_reproduces_the_committed_error(bench, committed, a):
     """The same guard for OpenFOAM on its coarse mesh (fluid.resolution = coarse, the cut-cell
-    mesh; a few minutes of interFoam at a/h = 0.4): a change to the OpenFOAM model or its case
-    that moves its measured error fails here until bench/envelopes.py is re-run. A committed
-    point still from an earlier mesh (flagged previous_mesh in the JSON) is not a reference for
-    this checkout's mesh: skipped, saying so."""
+    mesh): a change to the OpenFOAM model or its case that moves its measured error fails here
+    until bench/envelopes.py is re-run. The mesh's cells scale with the wave height (H/24
+    sqrt 2 at the wall), so the two cheapest committed points are the guard: a/h = 0.4 (45,597
+    cells, about 7 min of interFoam) and 0.3 (78,090 cells, about 10 min); a/h = 0.2 (171,482
+    cells, about 24 min) would overrun the suite's 900 s per-test timeout. A committed point
+    still from an earlier mesh (flagged previous_mesh in the JSON) is not a reference for this
+    checkout's mesh: skipped, saying so."""
     old = next(p for p in committed
                if p["config"] == "openfoam:coarse" and p["case"] == "wall"
                and p["a_over_h"] == a)
