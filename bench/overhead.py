@@ -15,8 +15,8 @@ core it costs the run nothing; when every core is busy it falls behind and drain
 after the last window (the end-of-run time, counted in the share "with finish").
 
 Usage: .venv/bin/python bench/overhead.py [--duration S] [--repeats N] [--toy] [--inprocess-log]
-(default: the whole 30 s paper run, serial one-way, 3 interleaved repeats of the run and of
-the bare loop, the fastest of each kept: about a minute and a half)
+(default: the whole 30 s paper run, serial one-way, 3 interleaved repeats of the run, of
+the bare loop and of the `cosim run` command, the fastest of each kept: about two minutes)
 Writes bench/results/overhead.json. Never fails on time."""
 
 from __future__ import annotations
@@ -134,6 +134,23 @@ def full_run(scene, args) -> dict:
             "finish_s": t_end - win.t1}
 
 
+def command_run(duration: float | None) -> float:
+    """Wall time of the reduced paper run as a user types it (a fresh `cosim run` process:
+    imports, scene, units, settling, the windows, the MCAP and summary.json), warm caches."""
+    import subprocess
+
+    with tempfile.TemporaryDirectory() as tmp:
+        argv = [sys.executable, "-m", "orchestrator.cli", "run",
+                str(ROOT / "scenarios" / "paper-caisson.toml"), "--fluid", "sgn",
+                "--set", "fluid.proceed_outside_validity=true", "--out", f"{tmp}/run",
+                "--no-progress"]
+        if duration is not None:
+            argv += ["--set", f"coupling.duration_s={duration}"]
+        t0 = time.perf_counter()
+        subprocess.run(argv, cwd=ROOT, check=True, capture_output=True)
+        return time.perf_counter() - t0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=None,
@@ -155,13 +172,15 @@ def main() -> int:
     scene = load_scene(ROOT / "scenarios" / "paper-caisson.toml", overrides)
     cs = scene.scenario.coupling
 
-    fulls, bares = [], []
+    fulls, bares, commands = [], [], []
     for _ in range(args.repeats):  # interleaved, so both see the same machine load
         fulls.append(full_run(scene, args))
         if fulls[-1]["failure"] is not None:
             print(f"run failed: {fulls[-1]['failure']}", file=sys.stderr)
             return 1
         bares.append(bare_loop(scene, args.toy))
+        if not args.toy:
+            commands.append(command_run(args.duration))
     best = min(fulls, key=lambda r: r["loop_wall"])  # the least disturbed of the repeats
     win, loop_wall, n_loop = best["win"], best["loop_wall"], best["n_loop"]
     bare_wall, bare_steps, bare_n = min(bares)
@@ -199,6 +218,8 @@ def main() -> int:
         "run_wall_s_each_repeat": [r["t_all"] for r in fulls],
         "run_cpu_s": best["cpu_s"],
         "run_target_s": 5.0,
+        "command_wall_s": min(commands) if commands else None,
+        "command_wall_s_each_repeat": commands,
         "setup_and_start_s": t_all - loop_wall - best["finish_s"],
         "finish_s": best["finish_s"],
         "overhead_with_finish_share": (float(orch.sum()) + best["finish_s"]) / (
@@ -214,6 +235,10 @@ def main() -> int:
     print(f"the run (SGN + DDA, {cs.duration_s:g} s simulated, set-up and settling included): "
           f"{t_all:.2f} s wall, {best['cpu_s']:.2f} s CPU in this process (target: 5 s warm; "
           f"each repeat {each} s)")
+    if commands:
+        print(f"`cosim run` as a user types it (a fresh process: imports, scene, run, MCAP, "
+              f"summary.json): {min(commands):.2f} s wall, fastest of "
+              f"{', '.join(f'{c:.2f}' for c in commands)} s (target: 5 s warm)")
     print(f"{res['windows']} windows of {cs.window_s} s, {res['fluid']} + {res['dda']}, "
           f"MCAP writer {res['mcap_writer']} ({size / 1e6:.2f} MB)")
     print(f"wall per window       {per_window_wall_us:10.1f} us "

@@ -133,9 +133,9 @@ def run(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace, scene, out: Path, text: str) -> int:
     from orchestrator.commands.advise import one_line
+    from orchestrator.observers.collect import RunCollector
     from orchestrator.observers.mcap_log import McapLogger
     from orchestrator.observers.progress import ProgressBar
-    from orchestrator.readback import read_run
     from orchestrator.runner import deferred_signals, run_coupled
     from orchestrator.summary import summarise
     from orchestrator.transports import open_units
@@ -153,7 +153,10 @@ def _run(args: argparse.Namespace, scene, out: Path, text: str) -> int:
         raise UserError(f"cannot create the output folder {out}: {_oserror_line(exc)}") from None
     mcap_path = out / "run.mcap"
     files = RunFiles(out, text)
-    observers = [files, McapLogger(mcap_path, blocks_every=args.blocks_every)]
+    # the summary comes from the windows kept in memory (the same RunData as reading the
+    # log back, without decoding it again)
+    collected = RunCollector(mcap_path)
+    observers = [files, McapLogger(mcap_path, blocks_every=args.blocks_every), collected]
     if not args.no_progress:
         observers.append(ProgressBar())
 
@@ -163,7 +166,7 @@ def _run(args: argparse.Namespace, scene, out: Path, text: str) -> int:
 
     def _write_summary(wall_s: float | None) -> dict | None:
         try:
-            summary = summarise(read_run(mcap_path, warn=False))
+            summary = summarise(collected.run_data())
             if wall_s is not None:
                 summary["wall_s"] = wall_s
             (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n",

@@ -281,43 +281,52 @@ class McapEncoder:
         self._emit("/fluid/eta", t, {"window": k, "t": t, "eta": rec.eta.tolist(),
                                      "velocity": rec.velocity.tolist()})
         self._emit("/dda/pose", t, {"window": k, "t": t, "pose": rec.pose.tolist()})
-        c = rec.contacts
-        if c is not None:
-            msg = {
-                "window": k, "t": t, "points": np.asarray(c["points"]).tolist(),
-                "blocks": np.asarray(c["blocks"]).astype(int).tolist(),
-                "normal_force": np.asarray(c["normal_force"]).tolist(),
-                "shear_force": np.asarray(c["shear_force"]).tolist(),
-                "state": np.asarray(c["state"]).astype(int).tolist()}
-            if "bond" in c:
-                msg["bond"] = np.asarray(c["bond"]).astype(int).tolist()
-                msg["bonds"] = {
-                    "blocks": np.asarray(c["bond_blocks"]).astype(int).tolist(),
-                    "length": np.asarray(c["bond_length"]).tolist(),
-                    "made_t": np.asarray(c["bond_made_t"]).tolist(),
-                    "failed_t": np.asarray(c["bond_failed_t"]).tolist(),
-                    "mode": np.asarray(c["bond_mode"]).astype(int).tolist()}
-            self._emit("/dda/contacts", t, msg)
+        if rec.contacts is not None:
+            self._emit("/dda/contacts", t, contacts_message(k, t, rec.contacts))
         if rec.overtopping is not None:
             q, v = (float(x) for x in rec.overtopping)
             self._emit("/fluid/overtopping", t, {"window": k, "t": t, "discharge_m3_s_per_m": q,
                                                  "volume_m3_per_m": v})
         if k % self.blocks_every == 0:
             self._emit("/dda/blocks", t, self._blocks_json(t, rec.pose))
-        w = rec.wall
-        self._emit("/coupling/window", t, finite({
-            "window": k, "t": t, "t_start": rec.t, "dt": rec.dt,
-            "iterations": rec.iterations, "residual_pose": rec.residual_pose,
-            "residual_pressure": rec.residual_pressure, "converged": rec.converged,
-            "pressure_from_window": rec.pressure_from,
-            "wall_s": {"fluid": w.get("fluid", 0.0), "dda": w.get("dda", 0.0),
-                       "save_restore": w.get("save_restore", 0.0),
-                       "orchestrator": w.get("orchestrator", 0.0)}}))
+        self._emit("/coupling/window", t, finite(window_message(rec)))
         self._last_t = t
 
     def finish(self, status: dict) -> None:
         self._emit("/run/status", self._last_t, finite(status))
         self._w.finish()
+
+
+def contacts_message(k: int, t: float, c: dict[str, np.ndarray]) -> dict:
+    """The /dda/contacts message of window k: every contact point, and the bonds if any."""
+    msg = {
+        "window": k, "t": t, "points": np.asarray(c["points"]).tolist(),
+        "blocks": np.asarray(c["blocks"]).astype(int).tolist(),
+        "normal_force": np.asarray(c["normal_force"]).tolist(),
+        "shear_force": np.asarray(c["shear_force"]).tolist(),
+        "state": np.asarray(c["state"]).astype(int).tolist()}
+    if "bond" in c:
+        msg["bond"] = np.asarray(c["bond"]).astype(int).tolist()
+        msg["bonds"] = {
+            "blocks": np.asarray(c["bond_blocks"]).astype(int).tolist(),
+            "length": np.asarray(c["bond_length"]).tolist(),
+            "made_t": np.asarray(c["bond_made_t"]).tolist(),
+            "failed_t": np.asarray(c["bond_failed_t"]).tolist(),
+            "mode": np.asarray(c["bond_mode"]).astype(int).tolist()}
+    return msg
+
+
+def window_message(rec: WindowRecord) -> dict:
+    """The /coupling/window message of a window (non-finite floats as they are)."""
+    w = rec.wall
+    return {
+        "window": rec.index, "t": rec.t_end, "t_start": rec.t, "dt": rec.dt,
+        "iterations": rec.iterations, "residual_pose": rec.residual_pose,
+        "residual_pressure": rec.residual_pressure, "converged": rec.converged,
+        "pressure_from_window": rec.pressure_from,
+        "wall_s": {"fluid": w.get("fluid", 0.0), "dda": w.get("dda", 0.0),
+                   "save_restore": w.get("save_restore", 0.0),
+                   "orchestrator": w.get("orchestrator", 0.0)}}
 
 
 def status_message(status: RunStatus) -> dict:
