@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 
 class FluidSettings(BaseModel):
@@ -106,7 +106,19 @@ class FluidSettings(BaseModel):
         "folder, besides the end; a time before the case's start or after the run's end is "
         "refused",
     )
+    processes: int | Literal["auto"] = Field(
+        1, description="interFoam processes (MPI ranks; the mesh is split into as many parts "
+        "of equal cell count along x): 1 runs it serially; \"auto\" takes one per core, as "
+        "many as the mesh has 10,000 cells for"
+    )
     openfoam_case_dir: str = Field(
         "", description="where the OpenFOAM case is written, relative to the run's output "
         "folder (empty: openfoam-case); a folder there is replaced only if cosim made it"
     )
+
+    @field_validator("processes", mode="before")
+    @classmethod
+    def _processes(cls, v: object) -> int | str:
+        if v == "auto" or (isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 256):
+            return v  # type: ignore[return-value]
+        raise ValueError('a whole number of processes from 1 to 256, or "auto"')

@@ -116,6 +116,14 @@ def write_settings(case: Path, water: Water, end_time: float, window: float, *,
            {"dimensions": [0, 1, -2, 0, 0, 0, 0], "value": [0.0, -w.gravity, 0.0]})
 
 
+def write_decomposition(case: Path, n: int) -> None:
+    """system/decomposeParDict: n parts of equal cell count along x (the `simple` method;
+    Debian's v1912 has no scotch)."""
+    _write(case / "system" / "decomposeParDict", "dictionary", "decomposeParDict", {
+        "numberOfSubdomains": n, "method": "simple", "coeffs": {"n": [n, 1, 1]},
+    })
+
+
 def forchheimer_coefficients(scene: Scene) -> tuple[float, float]:
     """(d, f) of OpenFOAM's DarcyForchheimer model from the scene's porous law.
 

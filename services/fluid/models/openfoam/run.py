@@ -24,13 +24,14 @@ from __future__ import annotations
 import json
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 from services.fluid.models.openfoam import case as foam_case
-from services.fluid.models.openfoam import turbulence
+from services.fluid.models.openfoam import parallel, turbulence
 from services.fluid.models.openfoam.environment import foam_env, unavailable_reason
 from services.fluid.models.openfoam.fields import start_crest, wave_fields
 from services.fluid.models.openfoam.flume import CellSizes, build_flume
@@ -88,6 +89,8 @@ class OpenFoamRun:
             raise OpenFoamError(f"cannot build the fluid domain: {exc}") from None
         fs = scene.scenario.fluid
         self.turbulence = fs.turbulence
+        self.processes_asked = fs.processes
+        self.processes = 1  # decided in prepare(), once the mesh's cell count is known
         self.write_taus = [t - self.t_offset for t in fs.write_times_s]
         for t, tau in zip(fs.write_times_s, self.write_taus, strict=True):
             if not 0.0 < tau <= self.end_time - window + 1e-9 * self.end_time:
@@ -184,6 +187,12 @@ class OpenFoamRun:
         foam_case.write_initial_fields(self.case, kinds, alpha, u)
         turbulence.write_fields(self.case, self.turbulence, kinds,
                                 turbulence.free_stream(sc.wave.depth, sc.water.gravity))
+        self.processes = parallel.processes_for(self.processes_asked, self.n_cells)
+        if self.processes > 1:
+            try:
+                parallel.decompose(self.case, self.processes)
+            except RuntimeError as exc:
+                raise OpenFoamError(str(exc)) from None
         self.write_metadata()
 
     def write_metadata(self) -> None:
@@ -192,7 +201,7 @@ class OpenFoamRun:
         fl, rep = self.flume, self.mesh_report
         meta = {
             "t_offset_s": self.t_offset, "end_time_s": self.end_time, "window_s": self.window,
-            "turbulence": self.turbulence,
+            "turbulence": self.turbulence, "processes": self.processes,
             "write_times_s": [tau + self.t_offset for tau in self.write_taus],
             "cells": self.n_cells, "near_cell_m": self.sizes.near, "far_cell_m": self.sizes.far,
             "x_in_m": fl.x_in, "x_out_m": fl.x_out, "y_top_m": fl.y_top,
@@ -206,7 +215,8 @@ class OpenFoamRun:
     def start(self) -> None:
         """Start interFoam in the background."""
         log = open(self.case / "log.interFoam", "w")
-        self._proc = subprocess.Popen(["interFoam"], cwd=self.case, env=foam_env(), stdout=log,
+        self._proc = subprocess.Popen(parallel.solver_command("interFoam", self.processes),
+                                      cwd=self.case, env=foam_env(), stdout=log,
                                       stderr=subprocess.STDOUT, start_new_session=True)
         log.close()
         pp = self.case / "postProcessing"
@@ -367,6 +377,14 @@ class OpenFoamRun:
                 proc.kill()
                 proc.wait(5)
         self._proc = None
+        if self.processes > 1 and proc is not None:
+            # the fields interFoam wrote (fluid.write_times_s, the end) are in processor*/:
+            # put them together in the case, where a serial run leaves them
+            try:
+                parallel.reconstruct(self.case)
+            except (RuntimeError, subprocess.TimeoutExpired) as exc:
+                print(f"cosim: warning: the OpenFOAM fields stay split in {self.case}/"
+                      f"processor*: {exc}", file=sys.stderr)
 
 
 def _crossings(poly: np.ndarray, x: float) -> list[float]:
