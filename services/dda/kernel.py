@@ -12,9 +12,11 @@ Linear solves (policy in `_solve`): the system is symmetric positive definite (s
 friction is a right-hand side load, as in Shi's DDA). Up to DENSE_LIMIT unknowns the
 block-profile LDL^T of every matrix (a direct solve); up to `n_direct` movable blocks
 conjugate gradients preconditioned by a profile LDL^T that is kept from solve to solve and
-rebuilt when the iterations under it cost more than the factorisation's own work
-(profile_lu); above, conjugate gradients with the block-Jacobi preconditioner, falling back
-to the profile factors when it does not converge.
+rebuilt once the iterations under it cost more than a quarter of the factorisation's own
+work (profile_lu counts both in multiply-adds; of the thresholds 0.1, 0.15, 0.25, 0.5 and 1,
+0.25 was fastest on the 69- and 211-block brick walls of bench/dda_vs_ntdda.py: 1.77 ms a
+step at 211 against 1.98 at 0.5 and 2.70 at 1); above, conjugate gradients with the
+block-Jacobi preconditioner, falling back to the profile factors when it does not converge.
 
 Parameters come in two arrays (PF floats, PI ints, indices below); the state arrays are
 changed in place; the contact history, the last sub-step's contacts and the cached factors
@@ -85,7 +87,7 @@ FAIL_DISPLACEMENT, FAIL_PENETRATION, FAIL_PASS_THROUGH = 1, 2, 3
 
 DENSE_LIMIT = 96  # unknowns up to which a dense LU is used
 ITER_RTOL = 1e-9  # relative residual of the iterative solves (D to about 1e-9)
-REFACTOR_ITERATIONS = 4  # least BiCGSTAB iterations a cached LU is given before a rebuild
+REFACTOR_ITERATIONS = 4  # least CG iterations a cached factorisation is given before a rebuild
 MAX_OPEN_CLOSE_CUTS = 4
 # Impacts (solver docstring): largest omega h of an impact step, slowest impact approach
 # (m/s), and the fraction of the impact step below which an expected closing or opening is
@@ -200,7 +202,7 @@ def _solve(kd, gn, gs, ann, ass, bv, be, midx, rhs, x0, pi, stats, fac, fac_ok):
     x, its, ok = pcg_lu(data, indices, indptr, fac, b, x0, ITER_RTOL, maxit)
     stats[S_KRYLOV] += its
     if ok:
-        if its > 0.5 * worth:  # the factors have aged: rebuild them at the next solve
+        if its > 0.25 * worth:  # aged: rebuild at the next solve (0.25: measured best)
             fac_ok = False
         return x, fac, fac_ok
     if fresh:

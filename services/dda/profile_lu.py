@@ -203,14 +203,17 @@ def ldl_factor(data, indices, indptr, nm):
         for k in range(fi, i):
             _sub_abt6(w[k - fi], low[oi + k - fi], d)
         _inv6(d, dinv[i])
+    # work in multiply-adds: a 6 x 6 block product is 216 (the updates of W, L = W D^-1, D
+    # and U = D L^T below), a block times a 6-vector 36; one preconditioned CG iteration is
+    # a matrix product (every stored block) and the two triangular solves with D^-1
     work = 0
     for i in range(nm):
         fi = first[i]
         for j in range(fi, i):
             work += (j - max(fi, first[j])) + 1
-        work += i - fi
-    per_it = 2 * (2 * off[nm] + nm) + 2 * indices.shape[0]
-    cost = np.array([work / max(per_it, 1)])
+        work += 2 * (i - fi)
+    per_it = (2 * off[nm] + nm) + indices.shape[0]
+    cost = np.array([216.0 * work / max(36.0 * per_it, 1.0)])
     # the upper factor U[j, i] = D_j L[i, j]^T, stored at (off[i] + j - first[i])
     up = np.empty_like(low)
     for i in range(nm):

@@ -77,11 +77,11 @@ __all__ = ["LOCK", "OPEN", "SLIDE", "DdaModel", "Params", "StepFailed"]
 
 # Blocks above which conjugate gradients with the block-Jacobi preconditioner are used
 # rather than CG under a cached profile LDL^T (kernel._solve). Measured on ntdda's brick
-# wall (`bench/dda_vs_ntdda.py --sizes 19,69,211,821 --n-direct K`, ms per step, one run
-# each, 2 cores shared): the profile factors win at 19 and 69 blocks (0.06-0.10 against
-# 0.22-0.35, 0.37-0.62 against 1.3), tie at 211 (4.1-5.6 against 3.9-5.5) and lose at 821
-# (84 against 30-37): their fill grows about as N^1.5 on a brick wall.
-N_DIRECT = 100
+# wall (`bench/dda_vs_ntdda.py --sizes 211,821 --n-direct K`, ms per step, 2 cores, one of
+# them busy with an OpenFOAM run): at 211 blocks the cached factors take 2.6 ms a step and
+# Jacobi-CG 3.6 (its 79 iterations a solve against the factors' 1-10), at 821 blocks the
+# factors take 39 ms and Jacobi-CG 17.5: their fill grows about as N^1.5 on a brick wall.
+N_DIRECT = 400
 
 
 @dataclass
