@@ -37,7 +37,9 @@ DEMO_SETS := --set fluid.proceed_outside_validity=true
 else ifeq ($(FLUID),analytic)
 DEMO_SETS := --set fluid.proceed_outside_validity=true
 else
-DEMO_SETS := --set fluid.resolution=coarse
+# interFoam on every core that has 8,000 cells to work on (both, on 2 cores: the coarse
+# paper mesh has about 24,000)
+DEMO_SETS := --set fluid.resolution=coarse --set 'fluid.processes="auto"'
 endif
 
 demo: $(STAMP)

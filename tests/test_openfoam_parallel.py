@@ -58,7 +58,7 @@ def test_two_ranks_give_the_serial_answer(tmp_path: Path) -> None:
     assert va > 0.0 and abs(vb / va - 1.0) < 1e-3, (va, vb)
 
 
-def test_auto_takes_a_core_per_ten_thousand_cells(monkeypatch) -> None:
+def test_auto_takes_a_core_per_eight_thousand_cells(monkeypatch) -> None:
     """"auto": one rank per core while each keeps MIN_CELLS_PER_PROCESS cells; a number is
     taken as given (1 never needs MPI)."""
     monkeypatch.setattr(parallel, "cores", lambda: 2)

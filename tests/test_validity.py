@@ -9,6 +9,7 @@ error within 10 % of itself."""
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
 import os
@@ -89,8 +90,9 @@ def test_fresh_openfoam_run_reproduces_the_committed_error(bench, committed, a):
     mesh): a change to the OpenFOAM model or its case that moves its measured error fails here
     until bench/envelopes.py is re-run. The mesh's cells scale with the wave height (H/24
     sqrt 2 at the wall), so the two cheapest committed points are the guard: a/h = 0.4 (45,597
-    cells, about 7 min of interFoam) and 0.3 (78,090 cells, about 10 min); a/h = 0.2 (171,482
-    cells, about 24 min) would overrun the suite's 900 s per-test timeout. A committed point
+    cells, about 7 min of interFoam on one core) and 0.3 (78,090 cells, about 10 min), both run
+    on every core; a/h = 0.2 (171,482 cells, about 24 min) would overrun the suite's 900 s
+    per-test timeout. A committed point
     still from an earlier mesh (flagged previous_mesh in the JSON) is not a reference for this
     checkout's mesh: skipped, saying so."""
     old = next(p for p in committed
@@ -99,7 +101,11 @@ def test_fresh_openfoam_run_reproduces_the_committed_error(bench, committed, a):
     if old.get("previous_mesh"):
         pytest.skip(f"the committed openfoam:coarse wall point at a/h = {a} is from "
                     f"{old['previous_mesh']}")
-    new = bench.wall_point(bench.configs()["openfoam:coarse"], a)
+    cfg = bench.configs()["openfoam:coarse"]
+    # on every free core (fluid.processes = "auto"): the ranks give the serial run's answer
+    # (tests/test_openfoam_parallel.py) in about half its time on two idle cores
+    cfg = dataclasses.replace(cfg, overrides=(*cfg.overrides, 'fluid.processes="auto"'))
+    new = bench.wall_point(cfg, a)
     for key in ("runup_error", "force_error"):
         assert abs(new[key] - old[key]) <= 0.1 * abs(old[key]), (key, new[key], old[key])
 

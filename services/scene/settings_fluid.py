@@ -109,7 +109,7 @@ class FluidSettings(BaseModel):
     processes: int | Literal["auto"] = Field(
         1, description="interFoam processes (MPI ranks; the mesh is split into as many parts "
         "of equal cell count along x): 1 runs it serially; \"auto\" takes one per core, as "
-        "many as the mesh has 10,000 cells for"
+        "many as the mesh has 8,000 cells for (2 ranks ran the coarse paper case 1.27 x faster)"
     )
     openfoam_case_dir: str = Field(
         "", description="where the OpenFOAM case is written, relative to the run's output "

@@ -559,5 +559,13 @@ def expected_cost(model: str, scene: Scene) -> CostEstimate | None:
     c0 = math.sqrt(scene.water.gravity * scene.wave.depth)
     steps = max(windows, math.ceil(k * cp.duration_s * c0 / (scene.scenario.fluid.cfl * size)))
     per = cost["s_per_cell_step"]
-    return CostEstimate(cells * steps * per, cells, steps,
-                        f"{1e6 * per:.2g} us per cell-step")
+    basis = f"{1e6 * per:.2g} us per cell-step"
+    wall = cells * steps * per
+    if model == "openfoam":
+        from services.fluid.models.openfoam import parallel
+
+        n = parallel.ranks(scene.scenario.fluid.processes, cells)
+        if n > 1:
+            wall /= parallel.speedup(n)
+            basis += f", on {n} ranks {parallel.speedup(n):.2g} x faster"
+    return CostEstimate(wall, cells, steps, basis)

@@ -21,9 +21,13 @@ from services.fluid.models.openfoam.case import write_decomposition
 from services.fluid.models.openfoam.environment import run_tool
 from services.scene.errors import ScenarioError
 
-# "auto" gives each rank at least this many cells: below it the exchanges between the ranks
-# cost more than the split saves (bench/openfoam_parallel.py measures both sides of it)
-MIN_CELLS_PER_PROCESS = 10_000
+# Measured with `python bench/openfoam_parallel.py --repeats 1` on 2 idle cores, the DDA and
+# the orchestrator alongside (bench/results/openfoam_parallel.json): the `cosim run` command
+# took 116.7 s serial and 92.0 s on 2 ranks for the first 17 s of the coarse paper run
+# (19,136 cells, 9,600 a rank: 1.27 x), 16.2 s and 15.1 s for low-crest.toml (12,608 cells,
+# 6,300 a rank: 1.07 x, within the noise). "auto" gives each rank at least this many cells:
+MIN_CELLS_PER_PROCESS = 8_000
+MEASURED_SPEEDUP_2 = 1.27  # the coarse paper run's, above
 TOOLS = ("mpirun", "decomposePar", "reconstructPar")
 
 
@@ -35,11 +39,23 @@ def cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def ranks(asked: int | str, n_cells: int) -> int:
+    """fluid.processes as a number: for "auto" one per core as long as each rank has
+    MIN_CELLS_PER_PROCESS cells."""
+    if asked == "auto":
+        return max(1, min(cores(), n_cells // MIN_CELLS_PER_PROCESS))
+    return int(asked)
+
+
+def speedup(n: int) -> float:
+    """Expected wall-time ratio serial / n ranks on free cores, from the measured 2-rank
+    figure (MEASURED_SPEEDUP_2); more ranks are assumed to add what the second one did."""
+    return 1.0 + (n - 1) * (MEASURED_SPEEDUP_2 - 1.0) if n > 1 else 1.0
+
+
 def processes_for(asked: int | str, n_cells: int) -> int:
-    """The ranks to run: fluid.processes, or for "auto" one per core as long as each has
-    MIN_CELLS_PER_PROCESS cells. More than one needs mpirun and the decomposition tools."""
-    n = (max(1, min(cores(), n_cells // MIN_CELLS_PER_PROCESS)) if asked == "auto"
-         else int(asked))
+    """The ranks to run (`ranks`); more than one needs mpirun and the decomposition tools."""
+    n = ranks(asked, n_cells)
     if n > 1:
         missing = [t for t in TOOLS if shutil.which(t) is None]
         if missing:
