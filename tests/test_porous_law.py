@@ -140,12 +140,13 @@ def _openfoam_gradient(tmp: Path, scene, u0: float) -> float:
     from foamlib import FoamFieldFile
 
     from services.fluid.models.openfoam import case as foam_case
+    from services.fluid.models.openfoam import foam_files
 
     case = tmp / "channel"
     (case / "0").mkdir(parents=True)
     nx, ny = 48, 4
     verts = [[x, y, z] for z in (0.0, 1.0) for x, y in ((0, 0), (12, 0), (12, 1), (0, 1))]
-    foam_case._write(case / "system" / "blockMeshDict", "dictionary", "blockMeshDict", {
+    foam_files.write_dict(case / "system" / "blockMeshDict", "dictionary", "blockMeshDict", {
         "scale": 1, "vertices": verts,
         "blocks": ["hex", [0, 1, 2, 3, 4, 5, 6, 7], [nx, ny, 1], "simpleGrading", [1, 1, 1]],
         "edges": [], "mergePatchPairs": [],
@@ -174,7 +175,7 @@ def _openfoam_gradient(tmp: Path, scene, u0: float) -> float:
     def field(name, cls, dims, internal, bcs):
         f = FoamFieldFile(case / "0" / name)
         with f:
-            f["FoamFile"] = {**foam_case.HEADER, "class": cls, "object": name}
+            f["FoamFile"] = {**foam_files.HEADER, "class": cls, "object": name}
             f.dimensions = dims
             f.internal_field = internal
             f.boundary_field = {**bcs, "frontAndBack": {"type": "empty"}}

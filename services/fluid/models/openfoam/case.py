@@ -22,30 +22,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from foamlib import FoamFieldFile, FoamFile
 
 from services.fluid.models.openfoam import turbulence as turb
+from services.fluid.models.openfoam.foam_files import write_dict, write_field
 from services.scene.model import Scene, Water
-
-HEADER = {"version": 2.0, "format": "ascii"}
-
-
-def _words(value):
-    """Multi-word entries ("Gauss linear") as the token sequences foamlib writes."""
-    if isinstance(value, str) and " " in value:
-        return tuple(value.split())
-    if isinstance(value, dict):
-        return {k: _words(v) for k, v in value.items()}
-    return value
-
-
-def _write(path: Path, cls: str, obj: str, entries: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    f = FoamFile(path)
-    with f:
-        f["FoamFile"] = {**HEADER, "class": cls, "object": obj}
-        for k, v in entries.items():
-            f[k] = _words(v)
 
 
 def write_settings(case: Path, water: Water, end_time: float, window: float, *,
@@ -53,7 +33,7 @@ def write_settings(case: Path, water: Water, end_time: float, window: float, *,
     """controlDict (with the sampling function objects), fvSchemes, fvSolution, constants;
     `turbulence` is fluid.turbulence (laminar, or the RAS model's schemes and solvers)."""
     ras_schemes = turb.fv_schemes(turbulence)
-    _write(case / "system" / "controlDict", "dictionary", "controlDict", {
+    write_dict(case / "system" / "controlDict", "dictionary", "controlDict", {
         "application": "interFoam", "startFrom": "startTime", "startTime": 0,
         "stopAt": "endTime", "endTime": end_time, "deltaT": min(1e-3, window / 10),
         "writeControl": "adjustableRunTime", "writeInterval": end_time, "purgeWrite": 0,
@@ -62,7 +42,7 @@ def write_settings(case: Path, water: Water, end_time: float, window: float, *,
         "adjustTimeStep": True, "maxCo": max_courant, "maxAlphaCo": max_courant,
         "maxDeltaT": window, "functions": functions,
     })
-    _write(case / "system" / "fvSchemes", "dictionary", "fvSchemes", {
+    write_dict(case / "system" / "fvSchemes", "dictionary", "fvSchemes", {
         "ddtSchemes": {"default": "Euler"},
         "gradSchemes": {"default": "Gauss linear"},
         "divSchemes": {
@@ -81,7 +61,7 @@ def write_settings(case: Path, water: Water, end_time: float, window: float, *,
         "snGradSchemes": {"default": "corrected", "snGrad(rho)": "uncorrected"},
         **{k: v for k, v in ras_schemes.items() if k != "div"},
     })
-    _write(case / "system" / "fvSolution", "dictionary", "fvSolution", {
+    write_dict(case / "system" / "fvSolution", "dictionary", "fvSolution", {
         "solvers": {
             '"alpha.water.*"': {"nAlphaCorr": 2, "nAlphaSubCycles": 1, "cAlpha": 1,
                                 "MULESCorr": True, "nLimiterIter": 5,
@@ -102,24 +82,24 @@ def write_settings(case: Path, water: Water, end_time: float, window: float, *,
         "relaxationFactors": {"equations": {'".*"': 1}},
     })
     w = water
-    _write(case / "constant" / "transportProperties", "dictionary", "transportProperties", {
+    write_dict(case / "constant" / "transportProperties", "dictionary", "transportProperties", {
         "phases": ["water", "air"],
         "water": {"transportModel": "Newtonian", "nu": w.dynamic_viscosity / w.density,
                   "rho": w.density},
         "air": {"transportModel": "Newtonian", "nu": 1.48e-5, "rho": 1.0},
         "sigma": 0.07,
     })
-    _write(case / "constant" / "turbulenceProperties", "dictionary", "turbulenceProperties",
+    write_dict(case / "constant" / "turbulenceProperties", "dictionary", "turbulenceProperties",
            turb.properties(turbulence))
     g = case / "constant" / "g"
-    _write(g, "uniformDimensionedVectorField", "g",
+    write_dict(g, "uniformDimensionedVectorField", "g",
            {"dimensions": [0, 1, -2, 0, 0, 0, 0], "value": [0.0, -w.gravity, 0.0]})
 
 
 def write_decomposition(case: Path, n: int) -> None:
     """system/decomposeParDict: n parts of equal cell count along x (the `simple` method;
     Debian's v1912 has no scotch)."""
-    _write(case / "system" / "decomposeParDict", "dictionary", "decomposeParDict", {
+    write_dict(case / "system" / "decomposeParDict", "dictionary", "decomposeParDict", {
         "numberOfSubdomains": n, "method": "simple", "coeffs": {"n": [n, 1, 1]},
     })
 
@@ -142,7 +122,7 @@ def forchheimer_coefficients(scene: Scene) -> tuple[float, float]:
 def write_porosity(case: Path, scene: Scene) -> None:
     """The fvOptions drag source on the porous cellZone (the mesh names the zone)."""
     d, f = forchheimer_coefficients(scene)
-    _write(case / "constant" / "fvOptions", "dictionary", "fvOptions", {
+    write_dict(case / "constant" / "fvOptions", "dictionary", "fvOptions", {
         "porousArmour": {
             "type": "explicitPorositySource", "active": True,
             "explicitPorositySourceCoeffs": {
@@ -165,20 +145,8 @@ BOUNDARY_KINDS = ("slip", "wall", "open")
 def write_hydrostatic_reference(case: Path, level: float) -> None:
     """constant/hRef: p_rgh = p - rho g (y - hRef), so p_rgh stays small across the still
     water surface."""
-    _write(case / "constant" / "hRef", "uniformDimensionedScalarField", "hRef",
+    write_dict(case / "constant" / "hRef", "uniformDimensionedScalarField", "hRef",
            {"dimensions": [0, 1, 0, 0, 0, 0, 0], "value": float(level)})
-
-
-def write_field(path: Path, cls: str, dims: list[int], internal, bcs: dict,
-                empty: str = "frontAndBack") -> None:
-    """One field file (0/<name>): its dimensions, internal value and a boundary condition
-    per patch, the 2D front and back `empty`."""
-    f = FoamFieldFile(path)
-    with f:
-        f["FoamFile"] = {**HEADER, "class": cls, "object": path.name}
-        f.dimensions = dims
-        f.internal_field = internal
-        f.boundary_field = {**bcs, empty: {"type": "empty"}}
 
 
 def write_initial_fields(case: Path, patches: dict[str, str], alpha: np.ndarray,

@@ -43,6 +43,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from services.fluid.models.openfoam.foam_files import write_field
+
 RAS_MODELS = ("kOmegaSST", "kEpsilon")
 C_MU = 0.09
 INTENSITY = 1e-3  # of the long-wave speed sqrt(g d)
@@ -142,7 +144,6 @@ DIMENSIONS = {"k": [0, 2, -2, 0, 0, 0, 0], "omega": [0, 0, -1, 0, 0, 0, 0],
 def write_fields(case: Path, model: str, kinds: dict[str, str], fs: FreeStream,
                  empty: str = "frontAndBack") -> None:
     """0/k, 0/omega or 0/epsilon, 0/nut: uniform free-stream values inside."""
-    from services.fluid.models.openfoam.case import write_field  # case.py imports this module
 
     if model == "laminar":
         return
