@@ -15,7 +15,7 @@ from orchestrator.summary import caisson_forces, caisson_index
 
 
 def _placed(b: dict, pose: np.ndarray) -> np.ndarray:
-    from orchestrator.observers.mcap_log import placed
+    from orchestrator.observers.mcap_encode import placed
 
     return placed(np.asarray(b["vertices"], float), np.asarray(b["centroid"], float), pose)
 

@@ -223,7 +223,7 @@ def _windows_before(raw: Raw) -> int:
 
 
 def _check_scene(scene: dict[str, Any]) -> None:
-    """The /scene message has the layout mcap_log.scene_message writes (ValueError if not)."""
+    """The /scene message has the layout mcap_encode.scene_message writes (ValueError if not)."""
     def need(obj: Any, key: str, kind, where: str = "scene") -> Any:
         if not isinstance(obj, dict) or key not in obj or not isinstance(obj[key], kind):
             raise ValueError(f"{where}.{key} is missing or of the wrong type")
@@ -316,7 +316,7 @@ def recover(path: str | Path, out: str | Path) -> tuple[int, str]:
     of windows and what was wrong with the original ("" if nothing)."""
     from mcap.writer import CompressionType, Writer
 
-    from orchestrator.observers.mcap_log import LogFile
+    from orchestrator.observers.mcap_encode import LogFile
 
     src, dst = Path(path), Path(out)
     if dst.exists():

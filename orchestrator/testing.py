@@ -141,7 +141,7 @@ class ToySolid:
                 "state": np.array([2, 2])}
 
     def vertices(self) -> list[np.ndarray]:
-        from orchestrator.observers.mcap_log import placed
+        from orchestrator.observers.mcap_encode import placed
 
         pose = self._pose()
         return [placed(b.vertices, b.centroid, pose[i]) for i, b in enumerate(self.scene.blocks)]

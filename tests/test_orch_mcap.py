@@ -8,7 +8,8 @@ import json
 from mcap.reader import make_reader
 
 from orchestrator.observers.base import RunInfo
-from orchestrator.observers.mcap_log import McapLogger, scene_message
+from orchestrator.observers.mcap_encode import scene_message
+from orchestrator.observers.mcap_log import McapLogger
 from orchestrator.observers.mcap_writer import WriterProcess, pack_record
 from orchestrator.readback import read_run
 from orchestrator.runner import run_coupled

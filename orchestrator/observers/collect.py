@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from orchestrator.observers.base import RunInfo, RunStatus
-from orchestrator.observers.mcap_log import (
+from orchestrator.observers.mcap_encode import (
     contacts_message,
     finite,
     scene_message,

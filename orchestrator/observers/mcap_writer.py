@@ -196,7 +196,7 @@ class WriterProcess:
                 pass
             code = self.proc.wait(timeout)
         if code == 3:
-            from orchestrator.observers.mcap_log import LogFull, partial_path
+            from orchestrator.observers.mcap_encode import LogFull, partial_path
 
             raise LogFull(errno.ENOSPC, f"disk full: the log could not be finished; "
                           f"{partial_path(self.path)} holds it up to its last complete chunk "
@@ -226,7 +226,7 @@ def main(argv: list[str]) -> int:
             os.nice(19)
         except OSError:
             pass
-    from orchestrator.observers.mcap_log import LogFile, McapEncoder
+    from orchestrator.observers.mcap_encode import LogFile, McapEncoder
 
     path, every = Path(argv[0]), int(argv[1])
     src = sys.stdin.buffer
