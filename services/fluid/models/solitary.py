@@ -35,8 +35,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from services.scene.model import Scene
 
 THEORIES = ("euler", "boussinesq", "grimshaw", "sgn_exact")
 
@@ -355,3 +359,17 @@ def wave_of(scene, theory: str | None = None) -> SolitaryWave:
     w = scene.wave
     th = theory or w.theory
     return SolitaryWave(th, w.height, w.depth, scene.water.gravity, w.crest_x)
+
+
+def wall_run_up(scene: Scene) -> float | None:
+    """Reduced estimate of the run-up on the caisson face above still water, m (None without
+    a wall): the weakly nonlinear R/d_w = 2e + e^2/2 + 3e^3/4 of a solitary wave on a vertical
+    wall (Su & Mirie 1980) with e = H/d_w at the caisson base, capped at e = 1 (a rough
+    estimate for a soft warning, not a measured figure)."""
+    if scene.wall is None:
+        return None
+    dw = scene.water.still_level - scene.wall.y_base
+    if dw <= 0:
+        return 0.0
+    e = min(scene.wave.height / dw, 1.0)
+    return dw * (2 * e + e**2 / 2 + 0.75 * e**3)

@@ -53,6 +53,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from services.fluid.models import envelope_table as table
+from services.fluid.models.solitary import wall_run_up
 from services.scene.errors import ScenarioError
 from services.scene.model import Scene
 
@@ -456,20 +457,6 @@ def check_model(model: str, scene: Scene) -> None:
             + ". Choose another model (fluid.model = \"auto\" picks one; `cosim advise` says "
             "why), widen fluid.error_budget, or set fluid.proceed_outside_validity = true to "
             "run it anyway")
-
-
-def wall_run_up(scene: Scene) -> float | None:
-    """Reduced estimate of the run-up on the caisson face above still water, m (None without
-    a wall): the weakly nonlinear R/d_w = 2e + e^2/2 + 3e^3/4 of a solitary wave on a vertical
-    wall (Su & Mirie 1980) with e = H/d_w at the caisson base, capped at e = 1 (a rough
-    estimate for a soft warning, not a measured figure)."""
-    if scene.wall is None:
-        return None
-    dw = scene.water.still_level - scene.wall.y_base
-    if dw <= 0:
-        return 0.0
-    e = min(scene.wave.height / dw, 1.0)
-    return dw * (2 * e + e**2 / 2 + 0.75 * e**3)
 
 
 def warnings(model: str, scene: Scene) -> list[str]:

@@ -16,7 +16,7 @@ shoreward end; from the impermeable ground to an air space that holds the run-up
   solid too. Block edges inside the union (faces resting on the mound or on another unit, the
   closed clearances) are not wetted patches; their probes are interpolated (sampling.py).
 - Air space: y_top = still level + 1.25 R, R the reduced run-up estimate on the wall
-  (validity.wall_run_up: 17.9 m for the paper wave, so y_top = 32.4 m), and at least H above
+  (solitary.wall_run_up: 17.9 m for the paper wave, so y_top = 32.4 m), and at least H above
   the crest; 2.5 H above still water without a wall.
 - Shoreward end: the domain is made long enough that nothing reflected by it reaches the
   structure within the run: a long wave at c = sqrt(g (d_end + H)) leaving the caisson's rear
@@ -38,7 +38,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon, box
 
-from services.fluid.models.validity import wall_run_up
+from services.fluid.models.solitary import wall_run_up
 from services.scene.limits import RESOLUTION_FACTOR  # refinement ratio sqrt(2)
 from services.scene.model import Scene
 
