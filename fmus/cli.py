@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
                 path = build_proxy_fmu(scene, kind, endpoint, args.out, args.fluid,
                                        args.keys, timeout_s=args.timeout)
             except ProxyBuildError as exc:
-                from orchestrator.cli import UserError
+                from services.errors import UserError
 
                 raise UserError(str(exc)) from None
             print(f"{kind} proxy: {path} -> {endpoint}")

@@ -9,6 +9,7 @@ import argparse
 import importlib
 import sys
 
+from services.errors import UserError
 from services.scene.errors import ScenarioError
 
 # name -> (module, one-line help)
@@ -26,10 +27,6 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "study": ("orchestrator.commands.study", "the paper's studies and stability maps"),
     "keys": ("orchestrator.commands.keys", "write CURVE keys for the ZeroMQ unit services"),
 }
-
-
-class UserError(Exception):
-    """A mistake in what the user asked for: printed as one line, exit status 2."""
 
 
 def _available() -> dict[str, object]:

@@ -27,9 +27,9 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from orchestrator.cli import UserError
     from services.dda.loads import hydrostatic_pressure
     from services.dda.unit import DdaUnit
+    from services.errors import UserError
     from services.protocol.unit import UnitError
     from services.scene.builder import load_scene
 
