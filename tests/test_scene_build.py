@@ -243,3 +243,18 @@ def test_slope_layout_lays_units_along_the_ground_behind_the_caisson(shape: str)
             ang = np.degrees(np.arctan2(e[:, 1], e[:, 0])) % 90.0
             assert np.allclose(ang, 90.0 - np.degrees(np.arctan(0.5)), atol=1e-6)
     assert "slope" in where and units[0].vertices[:, 0].min() >= rear
+
+
+def test_slope_layout_with_touching_units() -> None:
+    """armour.gap_m = 0 (units touching their support and each other at the start) is laid
+    out, each unit on the ground to within 1 um and overlapping nothing: the search for the
+    lowest clear position used to start from a step of the gap and, at 0, never grew
+    (cosim scene hung; found by tests/test_scene_fuzz.py)."""
+    scene = load_scene(ROOT / "scenarios/paper-caisson.toml", ["armour.gap_m=0.0"])
+    ground = [Polygon(b.vertices) for b in scene.blocks if b.kind in ("mound", "seabed")]
+    units = [Polygon(b.vertices) for b in scene.blocks if b.kind == "armour"]
+    assert len(units) == scene.scenario.armour.count
+    for k, p in enumerate(units):
+        assert min(p.distance(g) for g in ground) < 1e-6, k
+        assert all(p.intersection(g).area < 1e-9 for g in ground), k
+        assert all(p.intersection(q).area < 1e-9 for q in units[:k]), k

@@ -294,13 +294,17 @@ def _slope_units(sc: Scenario, section: np.ndarray, obstacles: list[Polygon],
             def on_ground(lift: float, at=at) -> bool:
                 return _too_close(at(lift), ground, gap / 2.0)
 
-            lo, hi = 0.0, gap
+            lo, hi = 0.0, max(gap, 1e-3 * a.size_m)  # (a gap of 0 would never grow)
             while on_ground(hi) and hi < 4 * a.size_m:
                 lo, hi = hi, 2 * hi
             v = at(_closest_clear(on_ground, lo, hi, 1e-9 * a.size_m))  # lowest clear lift
             if not _too_close(v, ground + placed, gap / 2.0):
                 break
             s += width / 64.0             # against the unit before it: move on along the ground
+        else:
+            raise ScenarioError(
+                "armour.layout", f"cannot place armour unit {k + 1} along the ground behind "
+                "the caisson: no clear position within 10,000 tries")
         units.append(v)
         placed.append(Polygon(v))
         s += width + gap
