@@ -251,6 +251,17 @@ def _check_scene(scene: dict[str, Any]) -> None:
             need(w, key, int | float, "scene.wall")
 
 
+def window_nans(w: dict[str, Any]) -> dict[str, Any]:
+    """A /coupling/window message with NaN again where a number JSON could not hold (the
+    encoder's `finite`) was written as null; changed in place and returned."""
+    for k in ("residual_pose", "residual_pressure"):
+        if w.get(k) is None:
+            w[k] = float("nan")
+    w["wall_s"] = {k: (float("nan") if v is None else v)
+                   for k, v in dict(w.get("wall_s") or {}).items()}
+    return w
+
+
 def _arrays(p: Path, per, counts, times, raw: Raw) -> RunData:
     scene = per["/scene"][0]
     _check_scene(scene)
@@ -266,12 +277,8 @@ def _arrays(p: Path, per, counts, times, raw: Raw) -> RunData:
         problem = (f"the index at the end of {p} is damaged ({raw.summary_damaged}); its "
                    f"{n} windows passed their checksums and are read in full")
     rows = {t: per.get(t, [])[:n] for t in (*WINDOW_TOPICS, "/dda/contacts")}
-    for w in rows["/coupling/window"]:  # a number JSON could not hold was written as null
-        for k in ("residual_pose", "residual_pressure"):
-            if w.get(k) is None:
-                w[k] = float("nan")
-        w["wall_s"] = {k: (float("nan") if v is None else v)
-                       for k, v in dict(w.get("wall_s") or {}).items()}
+    for w in rows["/coupling/window"]:
+        window_nans(w)
     for i, m in enumerate(rows["/dda/pose"]):
         if m["window"] != i:
             raise ValueError(f"/dda/pose message {i} is for window {m['window']}")

@@ -12,7 +12,6 @@ it): a RunData from here holds `contacts` of length 1 at most.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -25,17 +24,8 @@ from orchestrator.observers.mcap_encode import (
     status_message,
     window_message,
 )
-from orchestrator.readback import RunData
+from orchestrator.readback import RunData, window_nans
 from orchestrator.record import WindowRecord
-
-
-def _nan_for_none(w: dict) -> dict:
-    """A window message as readback returns it: numbers JSON could not hold come back NaN."""
-    for k in ("residual_pose", "residual_pressure"):
-        if w.get(k) is None:
-            w[k] = math.nan
-    w["wall_s"] = {k: (math.nan if v is None else v) for k, v in w["wall_s"].items()}
-    return w
 
 
 class RunCollector:
@@ -66,7 +56,7 @@ class RunCollector:
         self.pose.append(np.array(rec.pose, dtype=float))
         if rec.overtopping is not None:
             self.overtopping.append(np.array(rec.overtopping, dtype=float))
-        self.windows.append(_nan_for_none(finite(window_message(rec))))
+        self.windows.append(window_nans(finite(window_message(rec))))
         if rec.contacts is not None:
             self.last_contacts = (rec.index, rec.t_end,
                                   {k: np.array(v) for k, v in rec.contacts.items()})
