@@ -553,6 +553,7 @@ def expected_cost(model: str, scene: Scene) -> CostEstimate | None:
 
         n = parallel.ranks(scene.scenario.fluid.processes, cells)
         if n > 1:
-            wall /= parallel.speedup(n)
-            basis += f", on {n} ranks {parallel.speedup(n):.2g} x faster"
+            gain = parallel.speedup(n)
+            wall /= gain
+            basis += f", on {n} ranks {gain:.2g} x faster"
     return CostEstimate(wall, cells, steps, basis)

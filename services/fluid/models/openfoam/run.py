@@ -89,8 +89,7 @@ class OpenFoamRun:
             raise OpenFoamError(f"cannot build the fluid domain: {exc}") from None
         fs = scene.scenario.fluid
         self.turbulence = fs.turbulence
-        self.processes_asked = fs.processes
-        self.processes = 1  # decided in prepare(), once the mesh's cell count is known
+        self.processes = 1  # fluid.processes as a number: in prepare(), from the cell count
         self.write_taus = [t - self.t_offset for t in fs.write_times_s]
         for t, tau in zip(fs.write_times_s, self.write_taus, strict=True):
             if not 0.0 < tau <= self.end_time - window + 1e-9 * self.end_time:
@@ -187,7 +186,7 @@ class OpenFoamRun:
         foam_case.write_initial_fields(self.case, kinds, alpha, u)
         turbulence.write_fields(self.case, self.turbulence, kinds,
                                 turbulence.free_stream(sc.wave.depth, sc.water.gravity))
-        self.processes = parallel.processes_for(self.processes_asked, self.n_cells)
+        self.processes = parallel.processes_for(sc.scenario.fluid.processes, self.n_cells)
         if self.processes > 1:
             try:
                 parallel.decompose(self.case, self.processes)
