@@ -479,20 +479,29 @@ def warnings(model: str, scene: Scene) -> list[str]:
 
 # ---- cost -------------------------------------------------------------------------------
 
+def openfoam_offset(scene: Scene) -> float:
+    """Scenario time of OpenFOAM's t = 0 (s): the case starts with the incident crest where
+    its first cell row sees it, as OpenFoamRunner places it (openfoam/run.py)."""
+    from services.fluid.models.openfoam.fields import start_crest
+    from services.fluid.models.solitary import wave_of
+
+    wave = wave_of(scene)
+    return (max(wave.x0, start_crest(wave)) - wave.x0) / wave.c
+
+
 def openfoam_grid(scene: Scene) -> tuple[int, float]:
     """(cells, smallest cell size m) of the OpenFOAM mesh for this scene, estimated without
     meshing: the cut-cell mesher's rows and columns (services/fluid/models/openfoam/mesh.py)
     times the fluid's share of the flume's box."""
     from services.fluid.models.openfoam import mesh
-    from services.fluid.models.openfoam.fields import start_crest
     from services.fluid.models.openfoam.flume import build_flume, cell_sizes
     from services.fluid.models.solitary import wave_of
 
     sizes = cell_sizes(scene)
     wave = wave_of(scene)
     x_wall = scene.wall.x if scene.wall is not None else scene.domain[1]
-    x_start = max(wave.x0, start_crest(wave))
-    t_offset = (x_start - wave.x0) / wave.c
+    t_offset = openfoam_offset(scene)
+    x_start = wave.x0 + t_offset * wave.c
     duration = scene.scenario.coupling.duration_s
     fl = build_flume(scene, sizes, max(0.0, duration - t_offset),
                      max(0.0, (x_wall - x_start) / wave.c))
@@ -526,7 +535,8 @@ def expected_cost(model: str, scene: Scene) -> CostEstimate | None:
     """Expected wall time of the fluid unit alone for this scene on an idle machine, from the
     measured cost (envelope_table.COST, CPU seconds): cells x steps x seconds per cell-step,
     with the steps from the
-    Courant condition, k duration sqrt(g d) / (cfl dx_min), k measured; the analytic model:
+    Courant condition, k duration sqrt(g d) / (cfl dx_min), k measured (OpenFOAM: at least
+    two a window); the analytic model:
     windows x (probes + gauges) x seconds per output and window. None where nothing was
     measured."""
     cost = table.COST.get(model)
@@ -544,7 +554,17 @@ def expected_cost(model: str, scene: Scene) -> CostEstimate | None:
     cells, size = grid(model, scene)
     k = cost["courant_factor"]
     c0 = math.sqrt(scene.water.gravity * scene.wave.depth)
-    steps = max(windows, math.ceil(k * cp.duration_s * c0 / (scene.scenario.fluid.cfl * size)))
+    duration = cp.duration_s
+    floor = windows
+    if model == "openfoam":
+        # interFoam simulates from the wave's start on, and never takes fewer than two steps
+        # a window: its sampling function objects land a step on every window and its time
+        # step grows at most 1.2x a step, so where the Courant number allows a whole window
+        # the step stays at half of one (the paper scene, coarse: 200 steps per simulated
+        # second before the wave arrives, at a Courant number of 0.06)
+        duration = max(cp.window_s, duration - openfoam_offset(scene))
+        floor = 2 * math.ceil(duration / cp.window_s)
+    steps = max(floor, math.ceil(k * duration * c0 / (scene.scenario.fluid.cfl * size)))
     per = cost["s_per_cell_step"]
     basis = f"{1e6 * per:.2g} us per cell-step"
     wall = cells * steps * per
