@@ -150,24 +150,26 @@ def _timed(spec):
     return True, "", ""
 
 
-def test_openfoam_variants_reserve_fluid_np_cores(tmp_path):
-    """An OpenFOAM variant reserves fluid.np cores (1 by default), any other model one: with
-    a budget of 2, two np = 2 variants never overlap, two SGN variants do."""
+def test_openfoam_variants_reserve_the_cores_of_their_ranks(tmp_path):
+    """An OpenFOAM variant reserves the ranks fluid.processes starts (1 by default), any other
+    model one: with a budget of 2, two processes = 2 variants never overlap, two SGN variants
+    do."""
     from concurrent.futures import ThreadPoolExecutor
 
     from orchestrator.studies.sweep import Pool, fluid_cores, run_sweep
     from services.scene.builder import load_scene
 
     assert fluid_cores(load_scene(SCENARIO, ['fluid.model="openfoam"'])) == ("openfoam", 1)
-    assert fluid_cores(load_scene(SCENARIO, ['fluid.model="openfoam"', "fluid.np=2"])) == \
-        ("openfoam", 2)
-    assert fluid_cores(load_scene(SCENARIO, ['fluid.model="sgn"', "fluid.np=2"])) == ("sgn", 1)
+    assert fluid_cores(load_scene(SCENARIO, ['fluid.model="openfoam"', "fluid.processes=2"])) \
+        == ("openfoam", 2)
+    assert fluid_cores(load_scene(SCENARIO, ['fluid.model="sgn"', "fluid.processes=2"])) == \
+        ("sgn", 1)
     spans = {}
     for model in ("openfoam", "sgn"):
         pool = Pool(ThreadPoolExecutor(4), 2, False, "threads")
         try:
             res = run_sweep(SCENARIO, expand([parse_axis("contact.friction_coefficient=0.5,0.6")],
-                                             [f'fluid.model="{model}"', "fluid.np=2"]),
+                                             [f'fluid.model="{model}"', "fluid.processes=2"]),
                             tmp_path / model, pool, task=f"{__name__}:_timed", progress=False,
                             log=lambda s: None)
         finally:
@@ -230,3 +232,26 @@ def test_completed_run_is_reused_by_its_stored_scenario_and_never_deleted(tmp_pa
     aside = folder.with_name(folder.name + ".replaced-1")
     assert (aside / "run.mcap").read_bytes() == mcap
     assert "another" in (aside / "scenario.toml").read_text()
+
+
+def test_an_auto_openfoam_variant_reserves_the_ranks_its_run_starts(monkeypatch):
+    """fluid.processes = "auto" starts one rank per core with at least 8,000 cells each
+    (openfoam/parallel.py); the sweep reserves that many, from the mesh's estimated cells
+    (the paper scene: about 24,000 coarse, 46,000 medium; meshed 22,932 and 43,529)."""
+    from orchestrator.studies.sweep import fluid_cores
+    from services.fluid.models.openfoam import parallel
+    from services.scene.builder import load_scene
+
+    auto = ['fluid.model="openfoam"', 'fluid.processes="auto"']
+    for n_cores, resolution, expected in ((2, "coarse", 2), (4, "medium", 4), (8, "medium", 5)):
+        monkeypatch.setattr(parallel, "cores", lambda n=n_cores: n)
+        scene = load_scene(SCENARIO, [*auto, f'fluid.resolution="{resolution}"'])
+        assert fluid_cores(scene) == ("openfoam", expected), (n_cores, resolution)
+
+
+def test_the_old_fluid_np_key_names_its_successor():
+    from services.scene.builder import load_scene
+    from services.scene.errors import ScenarioError
+
+    with pytest.raises(ScenarioError, match=r"\[fluid\.np\] got 2; expected .*fluid\.processes"):
+        load_scene(SCENARIO, ["fluid.np=2"])

@@ -19,7 +19,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fluid", metavar="MODEL", help="fluid model of every variant")
     p.add_argument("--workers", type=int, metavar="N",
                    help="cores to use (default: this machine's cores, or the Dask cluster's "
-                   "threads); an OpenFOAM variant takes fluid.np of them")
+                   "threads); an OpenFOAM variant takes the fluid.processes it runs")
     p.add_argument("--dask", metavar="ADDRESS",
                    help="run on the Dask cluster whose scheduler listens at ADDRESS "
                    "(e.g. tcp://10.0.0.5:8786); workers must see the same file paths")

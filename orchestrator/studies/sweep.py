@@ -18,9 +18,10 @@ How a variant runs:
 Workers must see the scenario file and the output folder at the same paths (a shared file
 system on a real cluster).
 
-Cores: a variant whose fluid model is OpenFOAM reserves `fluid.np` cores (1 by default), any
-other variant one; variants are started while the reserved cores fit the budget (--workers,
-or the Dask cluster's threads).
+Cores: a variant whose fluid model is OpenFOAM reserves the ranks `fluid.processes` gives it
+(1 by default; "auto" as many as the run will start on this machine), any other variant one;
+variants are started while the reserved cores fit the budget (--workers, or the Dask
+cluster's threads).
 """
 
 from __future__ import annotations
@@ -82,14 +83,20 @@ def stored_hash(folder: Path) -> str | None:
 
 
 def fluid_cores(scene) -> tuple[str, int]:
-    """(fluid model the run will use, cores it reserves): OpenFOAM takes fluid.np (1 if the
-    key is not in this checkout's schema), every other model one core."""
+    """(fluid model the run will use, cores it reserves): OpenFOAM the interFoam ranks that
+    fluid.processes starts (for "auto" from the mesh's estimated cells), every other model
+    one core."""
     from services.fluid.models.validity import choose_model
 
     fs = scene.scenario.fluid
     model = choose_model(scene) if fs.model == "auto" else fs.model
-    np_ = int(getattr(fs, "np", 1) or 1) if model == "openfoam" else 1
-    return model, max(1, np_)
+    if model != "openfoam":
+        return model, 1
+    from services.fluid.models.openfoam import parallel
+    from services.fluid.models.validity import openfoam_grid
+
+    cells = openfoam_grid(scene)[0] if fs.processes == "auto" else 0
+    return model, max(1, parallel.ranks(fs.processes, cells))
 
 
 def resolve(scenario_path: Path, base_text: str, variants: Iterable[Variant],

@@ -18,11 +18,6 @@ class FluidSettings(BaseModel):
         "m; the OpenFOAM mesh takes fluid.resolution and the openfoam_*_cell_m sizes",
     )
     cfl: float = Field(0.4, ge=1e-3, le=1.0, description="Courant number of the fluid model")
-    np: int = Field(
-        1, ge=1, le=4096,
-        description="cores of one OpenFOAM run (MPI ranks); `cosim sweep` reserves this many "
-        "workers for each OpenFOAM variant",
-    )
     proceed_outside_validity: bool = Field(
         False, description="run a model even where its validity envelope says it is not valid"
     )
@@ -109,12 +104,20 @@ class FluidSettings(BaseModel):
     processes: int | Literal["auto"] = Field(
         1, description="interFoam processes (MPI ranks; the mesh is split into as many parts "
         "of equal cell count along x): 1 runs it serially; \"auto\" takes one per core, as "
-        "many as the mesh has 8,000 cells for (2 ranks ran the coarse paper case 1.27 x faster)"
+        "many as the mesh has 8,000 cells for (2 ranks ran the coarse paper case 1.27 x faster); "
+        "`cosim sweep` reserves as many of its --workers for each OpenFOAM variant"
     )
+    np: None = Field(None, description="removed: fluid.processes took its place")
     openfoam_case_dir: str = Field(
         "", description="where the OpenFOAM case is written, relative to the run's output "
         "folder (empty: openfoam-case); a folder there is replaced only if cosim made it"
     )
+
+    @field_validator("np", mode="before")
+    @classmethod
+    def _np(cls, v: object) -> None:
+        raise ValueError("no value: fluid.np is gone, fluid.processes sets the MPI ranks of "
+                         "an OpenFOAM run and the cores `cosim sweep` reserves for it")
 
     @field_validator("processes", mode="before")
     @classmethod
