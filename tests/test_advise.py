@@ -4,6 +4,9 @@ Synolakis's laboratory beach run-up)."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import pytest
 
 from orchestrator.cli import main as cosim
@@ -11,6 +14,8 @@ from orchestrator.commands.advise import one_line
 from services.fluid.models import envelope_table as table
 from services.fluid.models import validity as V
 from services.scene import load_scene
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _advise(capsys, scenario: str, *sets: str) -> str:
@@ -118,3 +123,21 @@ def test_cosim_run_prints_the_one_line_advice_first(monkeypatch, tmp_path, capsy
     first = capsys.readouterr().out.splitlines()[0]
     assert first.startswith("fluid model sgn: valid (expected error ")
     assert first.endswith("auto picks analytic (cosim advise for why)")
+
+
+@pytest.mark.parametrize("shape", ["cube", "tetrapod"])
+def test_openfoam_estimate_agrees_with_the_measured_medium_paper_runs(shape):
+    """advise's OpenFOAM wall-time estimate (cells x steps x measured cost, at least two steps
+    a window, divided by the 2-rank speed-up) against the paper runs at the medium resolution
+    on 2 ranks that docs/results/paper-medium/report.json records (made by the command in
+    it, on this 2-core machine with nothing else running): within 35 %. The estimate covers
+    the fluid alone; the measured wall time includes the DDA and the MCAP log (a few %)."""
+    report = json.loads((ROOT / "docs/results/paper-medium/report.json").read_text())
+    assert "fluid.processes=2" in report["command"]
+    sd = next(s for s in report["sections"] if s["title"].startswith("Armour shape"))
+    measured = sd["data"]["costs"][shape]["wall_s"]
+    scene = load_scene("scenarios/paper-caisson.toml", [
+        'fluid.resolution="medium"', "fluid.processes=2", f'armour.shape="{shape}"'])
+    est = V.expected_cost("openfoam", scene)
+    assert est is not None
+    assert abs(est.wall_s / measured - 1) < 0.35, (est.wall_s, measured)

@@ -250,8 +250,13 @@ def test_an_auto_openfoam_variant_reserves_the_ranks_its_run_starts(monkeypatch)
 
 
 def test_the_old_fluid_np_key_names_its_successor():
+    """np = 1, the old default that resolved scenarios of earlier runs carry, still loads (and
+    is not written again); any other value names fluid.processes."""
     from services.scene.builder import load_scene
     from services.scene.errors import ScenarioError
+    from services.scene.load import scenario_to_toml
+
+    assert "np =" not in scenario_to_toml(load_scene(SCENARIO, ["fluid.np=1"]).scenario)
 
     with pytest.raises(ScenarioError, match=r"\[fluid\.np\] got 2; expected .*fluid\.processes"):
         load_scene(SCENARIO, ["fluid.np=2"])

@@ -825,10 +825,15 @@ def make_report(scenario: str | Path, out: str | Path, work: str | Path, pool,
 
         c = cost(ctx.rows)
         codes = Counter(r.get("code") or "unknown" for r in ctx.rows)
+        cores = Counter(int(r.get("cores") or 1) for r in ctx.rows)
+        on = ", ".join(f"{n} on {k} core{'s' if k > 1 else ''} each" if len(cores) > 1
+                       else f"each on {k} core{'s' if k > 1 else ''}"
+                       for k, n in sorted(cores.items()))
         lines += [f"The runs behind it: {c['runs']} ({c['reused']} reused from an earlier "
                   f"invocation), {c['runs_wall_s']:.0f} s of wall time summed over them, "
-                  "each on one core; the code each run started with: "
-                  + ", ".join(f"{k} ({n} runs)" for k, n in sorted(codes.items()))
+                  f"{on}; the code each run started with: "
+                  + ", ".join(f"{k} ({n} run{'s' if n > 1 else ''})"
+                              for k, n in sorted(codes.items()))
                   + f" ('+': uncommitted changes). Load average {os.getloadavg()[0]:.1f} "
                   "when written.", ""]
     skipped = [n for n in SECTIONS if n not in sections]

@@ -107,7 +107,8 @@ class FluidSettings(BaseModel):
         "many as the mesh has 8,000 cells for (2 ranks ran the coarse paper case 1.27 x faster); "
         "`cosim sweep` reserves as many of its --workers for each OpenFOAM variant"
     )
-    np: None = Field(None, description="removed: fluid.processes took its place")
+    np: None = Field(None, description="removed (1 is accepted and ignored, as scenarios "
+                     "resolved before carry it): fluid.processes took its place")
     openfoam_case_dir: str = Field(
         "", description="where the OpenFOAM case is written, relative to the run's output "
         "folder (empty: openfoam-case); a folder there is replaced only if cosim made it"
@@ -116,6 +117,11 @@ class FluidSettings(BaseModel):
     @field_validator("np", mode="before")
     @classmethod
     def _np(cls, v: object) -> None:
+        """fluid.np set the cores `cosim sweep` reserved while the run itself started
+        fluid.processes ranks; np = 1 (its default, which scenarios resolved before it went
+        still carry) means nothing now, any other value is an error naming its successor."""
+        if v is None or (v == 1 and not isinstance(v, bool)):
+            return None
         raise ValueError("no value: fluid.np is gone, fluid.processes sets the MPI ranks of "
                          "an OpenFOAM run and the cores `cosim sweep` reserves for it")
 
