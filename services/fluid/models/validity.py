@@ -554,7 +554,6 @@ def expected_cost(model: str, scene: Scene) -> CostEstimate | None:
     cells, size = grid(model, scene)
     k = cost["courant_factor"]
     c0 = math.sqrt(scene.water.gravity * scene.wave.depth)
-    duration = cp.duration_s
     floor = windows
     if model == "openfoam":
         # interFoam simulates from the wave's start on, and never takes fewer than two steps
@@ -562,9 +561,10 @@ def expected_cost(model: str, scene: Scene) -> CostEstimate | None:
         # step grows at most 1.2x a step, so where the Courant number allows a whole window
         # the step stays at half of one (the paper scene, coarse: 200 steps per simulated
         # second before the wave arrives, at a Courant number of 0.06)
-        duration = max(cp.window_s, duration - openfoam_offset(scene))
-        floor = 2 * math.ceil(duration / cp.window_s)
-    steps = max(floor, math.ceil(k * duration * c0 / (scene.scenario.fluid.cfl * size)))
+        simulated = max(cp.window_s, cp.duration_s - openfoam_offset(scene))
+        floor = 2 * math.ceil(simulated / cp.window_s)
+    # k was measured against the scenario's duration (bench/envelopes.py), so it scales it
+    steps = max(floor, math.ceil(k * cp.duration_s * c0 / (scene.scenario.fluid.cfl * size)))
     per = cost["s_per_cell_step"]
     basis = f"{1e6 * per:.2g} us per cell-step"
     wall = cells * steps * per
