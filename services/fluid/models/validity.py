@@ -479,29 +479,19 @@ def warnings(model: str, scene: Scene) -> list[str]:
 
 # ---- cost -------------------------------------------------------------------------------
 
-def openfoam_offset(scene: Scene) -> float:
-    """Scenario time of OpenFOAM's t = 0 (s): the case starts with the incident crest where
-    its first cell row sees it, as OpenFoamRunner places it (openfoam/run.py)."""
-    from services.fluid.models.openfoam.fields import start_crest
-    from services.fluid.models.solitary import wave_of
-
-    wave = wave_of(scene)
-    return (max(wave.x0, start_crest(wave)) - wave.x0) / wave.c
-
-
 def openfoam_grid(scene: Scene) -> tuple[int, float]:
     """(cells, smallest cell size m) of the OpenFOAM mesh for this scene, estimated without
     meshing: the cut-cell mesher's rows and columns (services/fluid/models/openfoam/mesh.py)
     times the fluid's share of the flume's box."""
     from services.fluid.models.openfoam import mesh
+    from services.fluid.models.openfoam.fields import case_start
     from services.fluid.models.openfoam.flume import build_flume, cell_sizes
     from services.fluid.models.solitary import wave_of
 
     sizes = cell_sizes(scene)
     wave = wave_of(scene)
     x_wall = scene.wall.x if scene.wall is not None else scene.domain[1]
-    t_offset = openfoam_offset(scene)
-    x_start = wave.x0 + t_offset * wave.c
+    x_start, t_offset = case_start(wave)
     duration = scene.scenario.coupling.duration_s
     fl = build_flume(scene, sizes, max(0.0, duration - t_offset),
                      max(0.0, (x_wall - x_start) / wave.c))
@@ -561,7 +551,10 @@ def expected_cost(model: str, scene: Scene) -> CostEstimate | None:
         # step grows at most 1.2x a step, so where the Courant number allows a whole window
         # the step stays at half of one (the paper scene, coarse: 200 steps per simulated
         # second before the wave arrives, at a Courant number of 0.06)
-        simulated = max(cp.window_s, cp.duration_s - openfoam_offset(scene))
+        from services.fluid.models.openfoam.fields import case_start
+        from services.fluid.models.solitary import wave_of
+
+        simulated = max(cp.window_s, cp.duration_s - case_start(wave_of(scene))[1])
         floor = 2 * math.ceil(simulated / cp.window_s)
     # k was measured against the scenario's duration (bench/envelopes.py), so it scales it
     steps = max(floor, math.ceil(k * cp.duration_s * c0 / (scene.scenario.fluid.cfl * size)))

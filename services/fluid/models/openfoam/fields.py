@@ -25,6 +25,14 @@ def start_crest(wave: SolitaryWave, tail: float = 1e-3) -> float:
     return wave.distance_to(tail)
 
 
+def case_start(wave: SolitaryWave) -> tuple[float, float]:
+    """(crest x at OpenFOAM's t = 0, scenario time of that t = 0): the case starts with the
+    scenario's crest, or later, once the crest is far enough in that the inflow boundary at
+    x = 0 sees still water (start_crest)."""
+    x_start = max(wave.x0, start_crest(wave))
+    return x_start, (x_start - wave.x0) / wave.c
+
+
 def wave_fields(centres: np.ndarray, cells: list[np.ndarray], wave: SolitaryWave,
                 still_level: float) -> tuple[np.ndarray, np.ndarray]:
     """alpha (volume fraction of water, from the exact cut of each cell polygon by the

@@ -33,7 +33,7 @@ import numpy as np
 from services.fluid.models.openfoam import case as foam_case
 from services.fluid.models.openfoam import parallel, turbulence
 from services.fluid.models.openfoam.environment import foam_env, unavailable_reason
-from services.fluid.models.openfoam.fields import start_crest, wave_fields
+from services.fluid.models.openfoam.fields import case_start, start_crest, wave_fields
 from services.fluid.models.openfoam.flume import CellSizes, build_flume
 from services.fluid.models.openfoam.mesh import MeshError, mesh_flume
 from services.fluid.models.openfoam.probes import ProbeFile, read_force_dat
@@ -70,13 +70,12 @@ class OpenFoamRun:
         self.sizes = sizes
         wave = wave_of(scene)
         x_wall = scene.wall.x if scene.wall is not None else scene.domain[1]
-        x_start = max(wave.x0, start_crest(wave))
+        x_start, self.t_offset = case_start(wave)  # t_offset: scenario time of t = 0
         if x_start + 1.0 / wave.k > x_wall:
             raise OpenFoamError(
                 f"the {wave.a:g} m solitary wave is {2 * start_crest(wave):.0f} m long and "
                 f"does not fit in the {x_wall:.0f} m flume in front of the wall; "
                 "lengthen the domain or move the caisson shoreward")
-        self.t_offset = (x_start - wave.x0) / wave.c  # scenario time of OpenFOAM's t = 0
         self.wave = type(wave)(wave.theory, wave.a, wave.d, wave.g, x_start)
         self.incident = wave
         # One window past the end: the sample at the final time is written before the stop.
