@@ -172,7 +172,7 @@ def test_solver_paths_match_a_sparse_lu(sliding):
     models."""
     from services.dda import kernel
     from services.dda.assembly import assemble_bsr, solve_direct
-    from services.dda.profile_lu import ldl_factor, pcg_lu
+    from services.dda.profile_lu import jacobi_factor, ldl_factor, lu_solve, pcg_lu
     from services.dda.testing import linear_system, model
 
     bricks = [box(c + 0.5 * (r % 2), 0.5 * r, c + 1 + 0.5 * (r % 2), 0.5 * (r + 1))
@@ -183,7 +183,7 @@ def test_solver_paths_match_a_sparse_lu(sliding):
     ref = solve_direct(kd, gn, gs, ann, ass, 0.0 * asn, bv, be, midx, rhs)
     scale = np.abs(ref).max()
     x0 = np.zeros_like(ref)
-    no_fac = (np.zeros(0, np.int64),) * 4 + (np.zeros((0, 6, 6)),) * 3 + (np.zeros(1),)
+    no_fac = (np.zeros(0, np.int64),) * 4 + (np.zeros(0),) * 2 + (np.zeros(1),)
     for dense_limit, n_direct in ((10**6, 10**6), (0, 10**6), (0, 0)):
         pi = np.zeros(kernel.N_PI, np.int64)
         pi[kernel.I_DENSE_LIMIT] = dense_limit
@@ -199,6 +199,22 @@ def test_solver_paths_match_a_sparse_lu(sliding):
     data, indices, indptr, _diag = assemble_bsr(kd, gn, gs, ann, ass, 0.0 * asn, bv, be, midx)
     x, its, ok = pcg_lu(data, indices, indptr, fac, np.ascontiguousarray(rhs), x0, 1e-11, 200)
     assert ok and its < 40
+    assert np.abs(x - ref).max() <= 1e-9 * scale
+    # block-Jacobi CG alone (the policy of large models), without the fall-back to factors
+    jac = jacobi_factor(data, indices, indptr, kd.shape[0])
+    x, its, ok = pcg_lu(data, indices, indptr, jac, np.ascontiguousarray(rhs), x0, 1e-11, 400)
+    assert ok, its
+    z = np.empty_like(ref)  # the preconditioner is the inverse of the diagonal blocks
+    lu_solve(jac, np.ascontiguousarray(rhs), z)
+    for r in range(kd.shape[0]):
+        q = indptr[r] + int(np.flatnonzero(indices[indptr[r]:indptr[r + 1]] == r)[0])
+        zr = np.linalg.solve(data[q], rhs[r])
+        assert np.abs(z[r] - zr).max() <= 1e-10 * np.abs(zr).max()
+    assert np.abs(x - ref).max() <= 1e-8 * scale
+    # the envelope LDL^T of this matrix solves it directly
+    fac = ldl_factor(data, indices, indptr, kd.shape[0])
+    x = np.empty_like(ref)
+    lu_solve(fac, np.ascontiguousarray(rhs), x)
     assert np.abs(x - ref).max() <= 1e-9 * scale
 
 

@@ -197,7 +197,7 @@ def _solve(kd, gn, gs, ann, ass, bv, be, midx, rhs, x0, pi, stats, fac, fac_ok):
         fac = ldl_factor(data, indices, indptr, nm)
         fac_ok = True
         stats[S_FACTORIZATIONS] += 1
-    worth = max(fac[7][0], float(REFACTOR_ITERATIONS))
+    worth = max(fac[6][0], float(REFACTOR_ITERATIONS))
     maxit = pi[I_MAXKRYLOV] if fresh else np.int64(worth) + 1
     x, its, ok = pcg_lu(data, indices, indptr, fac, b, x0, ITER_RTOL, maxit)
     stats[S_KRYLOV] += its

@@ -121,8 +121,8 @@ _LAST = ("fo", "io", "state", "sgn", "gap", "dsi", "ds0", "bond", "bond_gap")
 
 def _no_factors():
     z = np.zeros(0, np.int64)
-    f = np.zeros((0, 6, 6))
-    return (z, z, z, z, f, f, f, np.zeros(1))
+    f = np.zeros(0)
+    return (z, z, z, z, f, f, np.zeros(1))
 
 
 class StepFailed(RuntimeError):
