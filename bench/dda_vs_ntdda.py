@@ -11,8 +11,12 @@ no damping, normal penalty 10 E = 1e7 N/m, shear spring 1/2.5 of it, friction 30
 cohesion or tension, dt = 1e-3 s fixed, the largest step displacement 0.02 m and the contact
 range 0.05 m (ntdda: g2 = 0.02 / w0 with w0 = max(width, height) / 2 of the model, as its
 df01 computes, range 2.5 g2 w0), ntdda's open-close thresholds (a contact closes past
-2e-6 w0 of penetration, opens past 2e-7 w0 of gap), all contacts open at t = 0. ntdda holds
-its base by three fixed points (stiff springs); ours is a fixed block. ntdda writes its
+2e-6 w0 of penetration, opens past 2e-7 w0 of gap), and every contact that touches at t = 0
+starts locked: ntdda's first step of a dynamic analysis closes (locks, for vertex-edge
+contacts) every contact within openclose x d0 = 1e-7 m of touching before its first solve
+(contact.c, "set initial open-close state"; its log of locks shows all 1,160 contacts of the
+211-block wall closed in that solve), which is our Params.lock_initial. ntdda holds its base
+by three fixed points (stiff springs); ours is a fixed block. ntdda writes its
 measured-point and data files every step, inside its time.
 
 For each wall the two run in turn (ntdda, ours, ntdda, ours, ...), --repeats times (3), on
@@ -214,7 +218,7 @@ def our_model(nx: int, ny: int, reiterate: bool = False,
         penalty=PFACTOR * YOUNG, shear_ratio=1.0 / SHEAR_NORM_RATIO,
         friction=math.tan(math.radians(PHI_DEG)), dt_max=DT, dt_min=1e-7,
         max_disp_ratio=MAX_DISP / size, range_ratio=2.5 * MAX_DISP / size, max_iterations=8,
-        tol_ratio=OPENCLOSE * w0 / size, plane="stress", lock_initial=False,
+        tol_ratio=OPENCLOSE * w0 / size, plane="stress", lock_initial=True,
         reiterate_shear=reiterate, **({} if n_direct is None else {"n_direct": n_direct}))
     return DdaModel(polys, [True] + [False] * (n - 1), np.full(n, DENSITY), np.full(n, YOUNG),
                     np.full(n, NU), params, gravity=G)
@@ -367,11 +371,20 @@ def main() -> int:
     compared = [w for w in report["walls"] if "ntdda_ms_per_step" in w]
     if exe and len(compared) > 1:
         b = np.array([w["blocks"] for w in compared], float)
+        big = b >= 800  # the large models, where the growth is no longer a fixed cost's
         for who in ("ours", "ntdda"):
             t = np.array([statistics.median(w[f"{who}_ms_per_step"]) for w in compared])
             report[f"{who}_growth_exponent"] = float(np.polyfit(np.log(b), np.log(t), 1)[0])
-        say(f"growth of the time per step with N: ours N^{report['ours_growth_exponent']:.2f},"
-              f" ntdda N^{report['ntdda_growth_exponent']:.2f}")
+            if big.sum() > 1:
+                report[f"{who}_growth_exponent_from_800"] = float(
+                    np.polyfit(np.log(b[big]), np.log(t[big]), 1)[0])
+        say(f"growth of the time per step with N, fit over every size: ours "
+            f"N^{report['ours_growth_exponent']:.2f}, "
+            f"ntdda N^{report['ntdda_growth_exponent']:.2f}")
+        if big.sum() > 1:
+            say(f"  over the sizes from 800 blocks: ours "
+                f"N^{report['ours_growth_exponent_from_800']:.2f}, ntdda "
+                f"N^{report['ntdda_growth_exponent_from_800']:.2f}")
     say("ratios: ours / ntdda per step, median of the interleaved pairs; disp RMS diff: RMS "
           "of (ours - ntdda) over RMS of ntdda's brick displacements, then with the uniform "
           "settlement of ntdda's elastic, spring-held base taken off")

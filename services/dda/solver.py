@@ -105,7 +105,7 @@ class Params:
     plane: str = "strain"
     restitution: float | None = None  # normal restitution of a point impact; None: Eq. 17
     reiterate_shear: bool = True  # solve again when a contact starts to slide (off: ntdda)
-    lock_initial: bool = True  # contacts closed at t = 0 start locked (else open, as ntdda)
+    lock_initial: bool = True  # contacts closed at t = 0 start locked, as in ntdda (else open)
     bond_distance: float = 0.015  # m: contacts closer than this are bonded
     bond_min_length: float = 0.1  # m: bond length of a point contact (tip or corner on a face)
     n_direct: int = N_DIRECT
