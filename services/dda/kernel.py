@@ -10,12 +10,13 @@ velocities, vertices and stresses are updated.
 
 Linear solves (policy in `_solve`): the system is symmetric positive definite (sliding
 friction is a right-hand side load, as in Shi's DDA). Up to DENSE_LIMIT unknowns the
-block-profile LDL^T of every matrix (a direct solve); up to `n_direct` movable blocks
-conjugate gradients preconditioned by a profile LDL^T that is kept from solve to solve and
+envelope LDL^T of every matrix (a direct solve); up to `n_direct` movable blocks
+conjugate gradients preconditioned by an envelope LDL^T that is kept from solve to solve and
 rebuilt once the iterations under it cost more than a quarter of the factorisation's own
 work (profile_lu counts both in multiply-adds; of the thresholds 0.1, 0.15, 0.25, 0.5 and 1,
 0.25 was fastest on the 69- and 211-block brick walls of bench/dda_vs_ntdda.py: 1.77 ms a
-step at 211 against 1.98 at 0.5 and 2.70 at 1); above, conjugate gradients with the
+step at 211 against 1.98 at 0.5 and 2.70 at 1, measured with the block-profile factors that
+came before the envelope ones and not measured again since); above, conjugate gradients with the
 block-Jacobi preconditioner, falling back to the profile factors when it does not converge.
 
 Parameters come in two arrays (PF floats, PI ints, indices below); the state arrays are
