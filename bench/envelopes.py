@@ -41,18 +41,19 @@ errors validity.py draws the envelopes from, and a cost per cell-step per model 
         [--openfoam wall,beach] [--merge]
 
 The committed table's OpenFOAM points came from, one point at a time (--at), on the cut-cell
-mesh of this checkout (fluid.resolution): coarse wall a/h = 0.2, 0.3 and 0.4 and medium wall
-a/h = 0.4,
+mesh of this checkout (fluid.resolution): coarse wall a/h = 0.1, 0.2, 0.3 and 0.4 and medium
+wall a/h = 0.4,
     OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/envelopes.py --only openfoam:coarse
-        --openfoam wall --at 0.4 --merge          (and --at 0.3, --at 0.2)
+        --openfoam wall --at 0.4 --merge          (and --at 0.3, --at 0.2, --at 0.1)
     OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/envelopes.py --only openfoam:medium
         --openfoam wall --at 0.4 --merge
-and, on the blockMesh flume before it (flagged previous_mesh), coarse wall a/h = 0.1 and
-beach H/d = 0.3 (--only openfoam:coarse --openfoam beach --merge) and medium wall a/h = 0.2.
-The cut-cell mesh's cells scale as 1/H^2 (near cells H/24 at medium, sqrt 2 H/24 at coarse),
-so the small waves are the costly points: coarse at a/h = 0.1 meshes to 709,828 cells
-(3.4 s a step on this machine, about 2 h for the point) and medium at 0.2 to about 380,000
-(validity.openfoam_grid; more than an hour): not re-run yet.
+and, on the blockMesh flume before it (flagged previous_mesh), beach H/d = 0.3 (--only
+openfoam:coarse --openfoam beach --merge) and medium wall a/h = 0.2. The cut-cell mesh's
+cells scale as 1/H^2 (near cells H/24 at medium, sqrt 2 H/24 at coarse), so the small waves
+are the costly points: coarse at a/h = 0.1 meshed to 709,828 cells and took 1,921 steps,
+7,497 s of CPU (2 h, sharing the machine with a second OpenFOAM run); medium at 0.2 meshes to
+337,664 cells and had reached 7.9 of its 9.3 s after 75 min when it was stopped (its steps
+slowed fourfold as the wave met the wall): not re-run yet.
 
 --merge keeps the existing JSON's points that are not run this time (OpenFOAM is costly: the
 reduced models can be re-measured alone, and the reverse). The JSON is written after every

@@ -8,11 +8,11 @@ force (a/h, fully nonlinear potential flow), propagation crest height and speed 
 laboratory fits; non-breaking H/d <= 0.044, breaking above).
 """
 
-DATE = "2026-12-15"
+DATE = "2026-12-22"
 COMMITS = (
     "analytic:default: c115cf4",
+    "openfoam:coarse: 374dc16",
     "openfoam:coarse: 9130f1c",
-    "openfoam:coarse: c115cf4",
     "openfoam:coarse: cf4e2fa",
     "openfoam:coarse: e520071",
     "openfoam:medium: 5720a58",
@@ -23,7 +23,7 @@ COMMITS = (
 )
 OPENFOAM_MESHES = (
     "openfoam:coarse: blockMesh flume, dx = 0.2 h, dy = 0.04 h (openfoam code 07e2328)",
-    "openfoam:coarse: blockMesh flume, dx = 0.2 h, dy = 0.04 h (openfoam code 502b88a)",
+    "openfoam:coarse: fluid.resolution = coarse (openfoam code 374dc16)",
     "openfoam:coarse: fluid.resolution = coarse (openfoam code cf4e2fa)",
     "openfoam:coarse: fluid.resolution = coarse (openfoam code eaa09f5)",
     "openfoam:medium: blockMesh flume, dx = 0.1 h, dy = 0.02 h (openfoam code 07e2328)",
@@ -88,7 +88,7 @@ ERRORS = {
             (0.45, -0.119544),
             (0.5, -0.155932),
         ),
-        "openfoam:coarse": ((0.1, 0.0529), (0.2, -0.006575), (0.3, -0.011836), (0.4, -0.019781)),
+        "openfoam:coarse": ((0.1, -0.00278), (0.2, -0.006575), (0.3, -0.011836), (0.4, -0.019781)),
         "openfoam:medium": ((0.2, -0.009876), (0.4, -0.014513)),
     },
     "wall_force": {
@@ -140,7 +140,7 @@ ERRORS = {
             (0.45, -0.033862),
             (0.5, -0.049529),
         ),
-        "openfoam:coarse": ((0.1, -0.105878), (0.2, -0.006734), (0.3, -0.008645), (0.4, -0.013877)),
+        "openfoam:coarse": ((0.1, -0.005612), (0.2, -0.006734), (0.3, -0.008645), (0.4, -0.013877)),
         "openfoam:medium": ((0.2, 0.011811), (0.4, -0.010221)),
     },
     "propagation_height": {
@@ -208,7 +208,7 @@ ERRORS = {
             (0.6, -0.104681),
             (0.7, -0.150974),
         ),
-        "openfoam:coarse": ((0.1, 0.041068), (0.2, -0.005587), (0.3, -0.011083), (0.4, -0.020357)),
+        "openfoam:coarse": ((0.1, -0.001629), (0.2, -0.005587), (0.3, -0.011083), (0.4, -0.020357)),
         "openfoam:medium": ((0.2, -0.008482), (0.4, -0.013848)),
     },
     "propagation_speed": {
@@ -276,7 +276,7 @@ ERRORS = {
             (0.6, -0.007573),
             (0.7, -0.010902),
         ),
-        "openfoam:coarse": ((0.1, -4.4e-05), (0.2, 0.001523), (0.3, -0.000744), (0.4, 0.005632)),
+        "openfoam:coarse": ((0.1, -0.0034), (0.2, 0.001523), (0.3, -0.000744), (0.4, 0.005632)),
         "openfoam:medium": ((0.2, 0.001487), (0.4, 0.002602)),
     },
     "beach_runup_nonbreaking": {
@@ -323,16 +323,15 @@ COST = {
         "points": 72,
     },
     "openfoam": {
-        "s_per_cell_step": 3.695122608279172e-06,
-        "s_per_cell_second": 0.0009961870774205948,
-        "courant_factor": 0.6020540987476432,
-        "points": 4,
+        "s_per_cell_step": 3.85040482287588e-06,
+        "s_per_cell_second": 0.0010017963801723679,
+        "courant_factor": 0.5525551739134773,
+        "points": 5,
     },
 }
 # OpenFOAM points measured on an earlier mesh than this checkout's (config, case, a/h or H/d,
 # mesh, commit): not re-measured yet
 PREVIOUS_MESH = (
     ("openfoam:coarse", "beach", 0.3, "blockMesh flume, dx = 0.2 h, dy = 0.04 h", "9130f1c"),
-    ("openfoam:coarse", "wall", 0.1, "blockMesh flume, dx = 0.2 h, dy = 0.04 h", "c115cf4"),
     ("openfoam:medium", "wall", 0.2, "blockMesh flume, dx = 0.1 h, dy = 0.02 h", "9091d50"),
 )
