@@ -82,6 +82,7 @@ OPENFOAM_MISSING = unavailable_reason()
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(2700)
 @pytest.mark.skipif(OPENFOAM_MISSING is not None and not os.environ.get("CI"),
                     reason=f"OpenFOAM: {OPENFOAM_MISSING}")
 @pytest.mark.parametrize("a", [0.3, 0.4])
@@ -91,8 +92,9 @@ def test_fresh_openfoam_run_reproduces_the_committed_error(bench, committed, a):
     until bench/envelopes.py is re-run. The mesh's cells scale with the wave height (H/24
     sqrt 2 at the wall), so the two cheapest committed points are the guard: a/h = 0.4 (45,597
     cells, about 7 min of interFoam on one core) and 0.3 (78,090 cells, about 10 min), both run
-    on every core; a/h = 0.2 (171,482 cells, about 24 min) would overrun the suite's 900 s
-    per-test timeout. A committed point
+    on every core; a/h = 0.2 (171,482 cells, about 24 min) would cost too much. Their timeout
+    is 2700 s, not the suite's 900 s: on a slower machine (5.5e-6 CPU s per cell-step where
+    earlier ones gave 3.4e-6) the a/h = 0.3 run overran 900 s. A committed point
     still from an earlier mesh (flagged previous_mesh in the JSON) is not a reference for this
     checkout's mesh: skipped, saying so."""
     old = next(p for p in committed
