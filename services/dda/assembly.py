@@ -264,37 +264,6 @@ def _bsr_mv(data, indices, indptr, x, out):
         out[r, 5] = o5
 
 
-@nb.njit(cache=True)
-def _inv6(a, out):
-    """Inverse of a 6x6 matrix by Gauss-Jordan elimination with partial pivoting."""
-    m = a.copy()
-    for i in range(6):
-        for j in range(6):
-            out[i, j] = 1.0 if i == j else 0.0
-    for c in range(6):
-        piv = c
-        best = abs(m[c, c])
-        for r in range(c + 1, 6):
-            if abs(m[r, c]) > best:
-                best = abs(m[r, c])
-                piv = r
-        if piv != c:
-            for j in range(6):
-                m[c, j], m[piv, j] = m[piv, j], m[c, j]
-                out[c, j], out[piv, j] = out[piv, j], out[c, j]
-        d = 1.0 / m[c, c]
-        for j in range(6):
-            m[c, j] *= d
-            out[c, j] *= d
-        for r in range(6):
-            if r != c:
-                f = m[r, c]
-                if f != 0.0:
-                    for j in range(6):
-                        m[r, j] -= f * m[c, j]
-                        out[r, j] -= f * out[c, j]
-
-
 def solve_direct(kd, gn, gs, ann, ass, asn, bv, be, midx, rhs) -> np.ndarray:
     """Reference: the same system by a sparse LU (for tests of the fast paths)."""
     nm = kd.shape[0]

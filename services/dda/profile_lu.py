@@ -149,8 +149,8 @@ def _dot(a, b):
 
 
 @nb.njit(cache=True, fastmath=True)
-def _envelope_ldl(data, indices, indptr, nm, perm, iperm, first_block):
-    """Scalar envelope (skyline) LDL^T of the symmetric BSR matrix in the order perm, with
+def _envelope_ldl(data, indices, indptr, nm, iperm, first_block):
+    """Scalar envelope (skyline) LDL^T of the symmetric BSR matrix in the order iperm, with
     the profile of first_block widened to whole 6 x 6 blocks: row s = 6 i + a of L holds the
     columns 6 first_block[i] .. s - 1, stored contiguously at off[s], so every update is a
     dot product of two contiguous rows (the loop the compiler vectorises). Returns
@@ -205,8 +205,7 @@ def _envelope_ldl(data, indices, indptr, nm, perm, iperm, first_block):
 
 @nb.njit(cache=True)
 def _factors(data, indices, indptr, nm, perm, iperm, first_block):
-    first, off, low, dinv, work = _envelope_ldl(data, indices, indptr, nm, perm, iperm,
-                                                first_block)
+    first, off, low, dinv, work = _envelope_ldl(data, indices, indptr, nm, iperm, first_block)
     # one preconditioned CG iteration: the matrix product (36 per stored block) and the two
     # triangular solves (two multiply-adds per stored entry of L, one per pivot)
     per_it = 2 * off[6 * nm] + 6 * nm + 36 * indices.shape[0]
