@@ -351,6 +351,15 @@ def flat_point(config: Config, a: float) -> dict:
 BEACH_COT = ref.SYNOLAKIS_COT
 
 
+def _openfoam_top(scene) -> float:
+    """Top of this checkout's OpenFOAM domain over a beach scene, m above the seabed."""
+    if "resolution" not in FluidSettings.model_fields:
+        # the blockMesh flume: one terrain-following block up to 2.5 H above still water
+        return scene.water.still_level + 2.5 * scene.wave.height
+    from services.fluid.models.openfoam.flume import domain_top
+    return domain_top(scene)
+
+
 def beach_point(config: Config, hd: float) -> dict:
     """Run-up of a solitary wave H/d on a plane 1:19.85 beach (scenarios/sloping-beach.toml,
     d = 1 m) in Synolakis's set-up: the toe X_0 = arccosh(sqrt(20)) / gamma shoreward of the
@@ -363,10 +372,11 @@ def beach_point(config: Config, hd: float) -> dict:
     toe = x0 + math.acosh(math.sqrt(20.0)) / math.sqrt(0.75 * hd) * d
     crest_h = d + max(3.0 * r_ref, 0.1 * d)
     capped = False
-    if config.model == "openfoam" and "resolution" not in FluidSettings.model_fields:
-        # this checkout's blockMesh flume is one terrain-following block whose top is 2.5 H
-        # above still water: the beach must end below it
-        top = d + 2.5 * hd * d
+    wave = [f"wave.height_m={hd * d}", f"wave.crest_x_m={x0}", f"beach.toe_x_m={toe:.6f}"]
+    if config.model == "openfoam":
+        # the beach must end below the top of the OpenFOAM domain (its air space), or the
+        # gauges beyond the line where it meets the top would stand outside the fluid
+        top = _openfoam_top(load_scene(ROOT / "scenarios/sloping-beach.toml", wave))
         if crest_h > top - 0.05 * d:
             crest_h, capped = top - 0.05 * d, True
     length = toe + crest_h * BEACH_COT + 2.0 * d
@@ -379,8 +389,7 @@ def beach_point(config: Config, hd: float) -> dict:
     duration = round((toe - x0) / c + (2.0 * BEACH_COT + 30.0) * math.sqrt(d / G), 2)
     names = [f"S{i}" for i in range(len(xg))]
     run = run_unit(config, "scenarios/sloping-beach.toml",
-                   [f"wave.height_m={hd * d}", f"wave.crest_x_m={x0}",
-                    f"beach.toe_x_m={toe:.6f}", f"beach.crest_height_m={crest_h:.6f}",
+                   [*wave, f"beach.crest_height_m={crest_h:.6f}",
                     f"domain.length_m={length:.6f}", f"gauges.x_m={xg.round(6).tolist()}",
                     f"gauges.names={json.dumps(names)}"], duration)
     sc = run.scene

@@ -58,6 +58,22 @@ def test_resolution_presets_scale_by_sqrt2_and_resolve_a_unit_with_8_cells() -> 
     assert (explicit.near, explicit.far) == (0.3, 2.0)
 
 
+@pytest.mark.parametrize("hd", [0.01, 0.02, 0.044, 0.1, 0.3, 0.5])
+def test_beach_flume_holds_the_laboratory_run_up(hd: float) -> None:
+    """Over a plain 1:19.85 beach the air space holds the run-up tongue: the domain top stands
+    above still water by at least 1.1 times the laboratory run-up (Synolakis 1987, the fits of
+    services/fluid/references/data.py), which for a small wave is several wave heights (the
+    top was 2.5 H before: a wave of H/d = 0.02 runs up to about 4 H there)."""
+    from services.fluid.references.data import SYNOLAKIS_BREAKING_HD, beach_runup
+    scene = load_scene(ROOT / "scenarios/sloping-beach.toml", [f"wave.height_m={hd}"])
+    fl = build_flume(scene, cell_sizes(scene), duration=20.0, t_hit=0.0)
+    swl = scene.water.still_level
+    lab = float(beach_runup(hd, 19.85, hd > SYNOLAKIS_BREAKING_HD)) * scene.wave.depth
+    assert fl.y_top - swl >= 1.1 * lab
+    assert fl.y_top - swl >= 2.5 * scene.wave.height
+    assert fl.y_top - swl <= max(2.0 * lab, 2.5 * scene.wave.height)  # not grossly tall
+
+
 @pytest.mark.parametrize("shape", SHAPES)
 def test_paper_flume_holds_the_whole_structure(shape: str) -> None:
     """The fluid reaches from the inlet past the scene's end, over the crest and around every

@@ -373,3 +373,19 @@ def wall_run_up(scene: Scene) -> float | None:
         return 0.0
     e = min(scene.wave.height / dw, 1.0)
     return dw * (2 * e + e**2 / 2 + 0.75 * e**3)
+
+
+def beach_run_up(scene: Scene) -> float | None:
+    """Reduced estimate of the run-up on a plain 1:S beach above still water, m (None without
+    one), for sizing a domain (a rough estimate, not a measured figure): Synolakis's (1987)
+    non-breaking law R/d = 2.831 sqrt(S) (H/d)^(5/4) up to his breaking onset
+    H_b/d = 0.818 S^(-10/9); above it the run-up at the onset grown as (H/H_b)^0.582, the
+    exponent of his breaking fit R/d = 1.109 (H/d)^0.582 on 1:19.85 (0.595 d at H/d = 0.3
+    there, against 0.544 d measured)."""
+    beach = scene.scenario.beach
+    if beach is None:
+        return None
+    d, hd, s = scene.wave.depth, scene.wave.height / scene.wave.depth, beach.slope
+    onset = 0.818 * s ** (-10.0 / 9.0)
+    law = 2.831 * math.sqrt(s) * min(hd, onset) ** 1.25
+    return d * law * (max(hd / onset, 1.0) ** 0.582)

@@ -17,7 +17,9 @@ shoreward end; from the impermeable ground to an air space that holds the run-up
   closed clearances) are not wetted patches; their probes are interpolated (sampling.py).
 - Air space: y_top = still level + 1.25 R, R the reduced run-up estimate on the wall
   (solitary.wall_run_up: 17.9 m for the paper wave, so y_top = 32.4 m), and at least H above
-  the crest; 2.5 H above still water without a wall.
+  the crest; without a wall 2.5 H above still water, and at least 1.25 R on a plain beach, R
+  the reduced run-up estimate there (solitary.beach_run_up: a small wave climbs a mild beach
+  to several H, 4 H at H/d = 0.02 on 1:19.85).
 - Shoreward end: the domain is made long enough that nothing reflected by it reaches the
   structure within the run: a long wave at c = sqrt(g (d_end + H)) leaving the caisson's rear
   face when the incident crest reaches the wall must not return before the run ends, so
@@ -38,7 +40,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon, box
 
-from services.fluid.models.solitary import wall_run_up
+from services.fluid.models.solitary import beach_run_up, wall_run_up
 from services.scene.limits import RESOLUTION_FACTOR  # refinement ratio sqrt(2)
 from services.scene.model import Scene
 
@@ -138,7 +140,7 @@ def _parts(geom) -> list[Polygon]:
 def domain_top(scene: Scene) -> float:
     swl, h = scene.water.still_level, scene.wave.height
     if scene.wall is None:
-        return swl + 2.5 * h
+        return swl + max(2.5 * h, 1.25 * (beach_run_up(scene) or 0.0))
     run_up = wall_run_up(scene) or 0.0
     return max(swl + 1.25 * run_up, scene.wall.y_top + h, swl + 1.5 * h)
 
