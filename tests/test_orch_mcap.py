@@ -75,6 +75,35 @@ def test_writer_finishes_the_file_when_the_orchestrator_vanishes(tmp_path) -> No
     assert st["status"] == "failed" and "without finishing" in st["message"]
 
 
+class _Touch:
+    """Unpickling this creates a file: the marker of a writer that runs what it is sent."""
+
+    def __init__(self, path) -> None:
+        self.path = str(path)
+
+    def __reduce__(self):
+        return (open, (self.path, "w"))
+
+
+def test_writer_runs_nothing_it_is_sent(tmp_path) -> None:
+    """The writer's frames are msgpack: a pickled frame (whose loads would open a file) is
+    refused without running, and the writer leaves no log behind for a run that never
+    started."""
+    import pickle
+
+    from orchestrator.observers.mcap_writer import HEADER
+
+    path, marker = tmp_path / "evil.mcap", tmp_path / "ran"
+    w = WriterProcess(path, 1)
+    w.wait_ready()
+    body = pickle.dumps(("scene", _Touch(marker)))
+    w.proc.stdin.write(HEADER.pack(len(body)) + body)
+    w.proc.stdin.close()
+    assert w.proc.wait(30) == 2
+    assert not marker.exists()
+    assert list(tmp_path.iterdir()) == []  # no log, no .partial
+
+
 def _to_foxglove(obj, cls):
     """Rebuild a JSON SceneUpdate with foxglove-sdk's own classes: an unknown field name or a
     wrong type raises, so this checks the JSON against Foxglove's schema."""

@@ -11,7 +11,7 @@ disk fill up, the reserve is released, the log is finished with every accepted w
 next `window()` raises LogFull, which ends the run as a failure.
 
 By default the encoding and writing run in a child process (`mcap_writer`), fed with packed
-window records through a pipe: the orchestrator's cost per window is a pickle and, now and
+window records through a pipe: the orchestrator's cost per window is a msgpack and, now and
 then, a pipe write; JSON encoding and zstd run at idle priority on another core. Frames are
 handed over in batches (64 KiB or 0.25 s) without waiting for the writer (up to 64 MiB queued);
 `finish()` hands over the rest and waits. The child ignores Ctrl-C and, should the

@@ -2,20 +2,19 @@
 reads length-prefixed frames on stdin ("scene", msg), ("window", packed record),
 ("finish", status) and writes PATH with McapEncoder.
 
-The frames are pickled: they come only from this process's own parent (the orchestrator that
-spawned it, over an anonymous pipe), the same trusted process tree, never from a socket or a
-file. The log is written to PATH.partial and renamed to PATH once finished, so PATH is always a
-finished log. The writer ignores Ctrl-C and SIGTERM (the orchestrator decides when the run
-ends) and, at end of input without a "finish" frame, finishes the file with a status saying the
-orchestrator stopped, so the log is readable whatever happened. Should the disk fill up, the
-space held in reserve (LogFile) takes the rest of the log and "full" is reported to the parent
-on stdout, which then ends the run."""
+The frames are msgpack (plain numbers, strings, bytes, lists and maps; the decoder builds
+nothing else, so no frame can run code, whoever wrote to the pipe). The log is written to
+PATH.partial and renamed to PATH once finished, so PATH is always a finished log. The writer
+ignores Ctrl-C and SIGTERM (the orchestrator decides when the run ends) and, at end of input
+without a "finish" frame, finishes the file with a status saying the orchestrator stopped, so
+the log is readable whatever happened. Should the disk fill up, the space held in reserve
+(LogFile) takes the rest of the log and "full" is reported to the parent on stdout, which then
+ends the run."""
 
 from __future__ import annotations
 
 import errno
 import os
-import pickle
 import select
 import signal
 import struct
@@ -26,6 +25,7 @@ import time
 from collections import deque
 from pathlib import Path
 
+import msgpack
 import numpy as np
 
 from orchestrator.record import WindowRecord
@@ -42,7 +42,7 @@ _BONDS = (("bond_blocks", "<i8"), ("bond_length", "<f8"), ("bond_made_t", "<f8")
 
 
 def pack_record(rec: WindowRecord) -> tuple:
-    """A WindowRecord as plain numbers and raw bytes (pickles in a few microseconds)."""
+    """A WindowRecord as plain numbers and raw bytes (packs in a few microseconds)."""
     c = rec.contacts
     cb = None
     if c is not None:
@@ -81,6 +81,13 @@ def unpack_record(p: tuple, n_gauges: int, n_blocks: int) -> WindowRecord:
         pressure_from=pfrom, iterations=its, residual_pose=rx, residual_pressure=rp,
         converged=conv, contacts=contacts, wall=dict(zip(_WALL, wall, strict=True)),
         overtopping=None if ob is None else np.frombuffer(ob, "<f8"))
+
+
+def _plain(obj):
+    """numpy scalars (np.bool_, np.int64, ..) as the Python numbers msgpack packs."""
+    if isinstance(obj, np.generic):
+        return obj.item()
+    raise TypeError(f"cannot send {type(obj).__name__} to the MCAP writer")
 
 
 class WriterProcess:
@@ -145,7 +152,7 @@ class WriterProcess:
         """Queue a frame; hand the queue to the pipe once it holds BATCH_BYTES or every
         BATCH_S, without waiting: should the writer fall behind (a busy machine), frames wait
         here in memory, not the run. Batching wakes the writer ten times less often."""
-        data = pickle.dumps(frame, protocol=5)
+        data = msgpack.packb(frame, default=_plain)
         self._queue.append(HEADER.pack(len(data)) + data)
         self._queued += len(data) + HEADER.size
         now = time.monotonic()
@@ -256,7 +263,19 @@ def main(argv: list[str]) -> int:
             body = _read_exact(src, HEADER.unpack(head)[0])
             if body is None:
                 continue
-            kind, obj = pickle.loads(body)  # from this process's parent only (docstring)
+            try:
+                kind, obj = msgpack.unpackb(body, raw=False)
+            except (ValueError, TypeError) as exc:  # not a frame of ours: end the log here
+                print(f"MCAP writer: a frame that is not msgpack ({exc})", file=sys.stderr)
+                if not started:
+                    f.discard()
+                    return 2
+                enc.finish({"status": "failed", "windows": windows,
+                            "message": "the MCAP writer received a malformed frame",
+                            "unit": "orchestrator", "signal": "", "window": windows,
+                            "wall_s": 0.0})
+                f.close()
+                return 2
             if kind == "scene":
                 started = True
                 enc.scene(obj)
