@@ -70,14 +70,16 @@ def summarise(run: RunData) -> dict[str, Any]:
         out["iterations"] = {"mean": float(its.mean()), "max": int(its.max())}
     if not run.n_windows:
         return out
-    f = caisson_forces(run)
-    k = int(np.argmax(f["fx"]))
-    kf = int(np.argmax(f["face_fx"]))
-    out["peak_force"] = {
-        "horizontal_N_per_m": float(f["fx"][k]), "time_s": float(run.t[k]),
-        "vertical_at_peak_N_per_m": float(f["fy"][k]),
-        "seaward_face_N_per_m": float(f["face_fx"][kf]), "seaward_face_time_s": float(run.t[kf]),
-    }
+    if caisson_index(run.scene) is not None:  # a plain beach has no caisson to load
+        f = caisson_forces(run)
+        k = int(np.argmax(f["fx"]))
+        kf = int(np.argmax(f["face_fx"]))
+        out["peak_force"] = {
+            "horizontal_N_per_m": float(f["fx"][k]), "time_s": float(run.t[k]),
+            "vertical_at_peak_N_per_m": float(f["fy"][k]),
+            "seaward_face_N_per_m": float(f["face_fx"][kf]),
+            "seaward_face_time_s": float(run.t[kf]),
+        }
     if run.overtopping.shape[0]:
         q, v = run.overtopping[:, 0], run.overtopping[:, 1]
         kq = int(np.argmax(q))

@@ -141,3 +141,70 @@ def test_openfoam_estimate_agrees_with_the_measured_medium_paper_runs(shape):
     est = V.expected_cost("openfoam", scene)
     assert est is not None
     assert abs(est.wall_s / measured - 1) < 0.35, (est.wall_s, measured)
+
+
+def test_openfoam_mesh_estimate_is_the_mesh_it_builds(monkeypatch):
+    """The cell count the mesh-size guard and advise's wall time rest on (estimated from the
+    cut-cell mesher's rows and columns, without meshing) against the mesh the mesher builds
+    for the same flume: at or above it (merging small cut cells only removes cells) and within
+    10 % (measured: +3.1 % for low-wall-flat.toml, +6.3 % for the coarse paper scene, +19 %
+    for a beach whose slope cuts many cells)."""
+    import services.fluid.models.openfoam.run as foam_run
+    from services.fluid.models.openfoam import mesh
+    from services.fluid.models.openfoam.flume import cell_sizes
+
+    scene = load_scene(ROOT / "scenarios/low-wall-flat.toml")
+    cp = scene.scenario.coupling
+    monkeypatch.setattr(foam_run, "unavailable_reason", lambda: None)
+    try:
+        flume = foam_run.OpenFoamRun(scene, ROOT / "unused-case", cell_sizes(scene),
+                                     cp.window_s, cp.duration_s).flume
+    except foam_run.OpenFoamError as exc:  # the flume is built before interFoam is needed
+        pytest.fail(f"no flume: {exc}")
+    built = len(mesh.cut_cell_mesh(flume).cells)
+    estimate = V.openfoam_grid(scene)[0]
+    assert built <= estimate <= 1.1 * built, (estimate, built)
+
+
+def test_openfoam_run_too_big_for_the_machine_is_refused_before_meshing(monkeypatch):
+    """sloping-beach.toml at the default 5 % budget: no reduced model is valid, auto falls back
+    to OpenFOAM, whose near cells (H/24 for H = 0.0185 m) would make about 24 million cells and
+    weeks of interFoam. The run is refused at once, naming fluid.openfoam_max_cells, the cells
+    and hours, and what to change; fluid.proceed_outside_validity does not lift the limit, a
+    larger fluid.openfoam_max_cells does (the unit then goes on to OpenFOAM itself, here
+    reported missing)."""
+    import services.fluid.models.openfoam.run as foam_run
+    from services.fluid.unit import FluidUnit
+    from services.scene import ScenarioError
+
+    monkeypatch.setattr(foam_run, "unavailable_reason", lambda: "interFoam not found")
+    base = ["fluid.error_budget=0.05", 'fluid.model="auto"']
+    for extra in ([], ["fluid.proceed_outside_validity=true"]):
+        scene = load_scene(ROOT / "scenarios/sloping-beach.toml", base + extra)
+        with pytest.raises(ScenarioError) as err:
+            FluidUnit().setup(scene)
+        msg = str(err.value)
+        assert err.value.key == "fluid.openfoam_max_cells", msg
+        cells = V.openfoam_grid(scene)[0]
+        assert cells > 10 * scene.scenario.fluid.openfoam_max_cells
+        assert f"{cells:,} cells" in msg and " h of interFoam" in msg
+        assert "falls back to openfoam" in msg and "fluid.resolution" in msg
+    scene = load_scene(ROOT / "scenarios/sloping-beach.toml",
+                       [*base, "fluid.openfoam_max_cells=100000000"])
+    with pytest.raises(ScenarioError) as err:
+        FluidUnit().setup(scene)
+    assert err.value.key == "fluid.model" and "interFoam not found" in str(err.value)
+    # advise lists the limit among openfoam's findings
+    mesh = next(x for x in V.assess("openfoam", scene).findings if x.feature == V.MESH_SIZE)
+    assert mesh.ok and "within fluid.openfoam_max_cells = 100,000,000" in mesh.detail
+
+
+def test_shipped_beach_scenario_runs_its_model():
+    """sloping-beach.toml accepts a 20 % budget (its comment says why): the SGN it asks for
+    is valid there, as auto's choice too; at the default budget it is not."""
+    scene = load_scene(ROOT / "scenarios/sloping-beach.toml")
+    assert scene.scenario.fluid.error_budget == 0.2
+    V.check_model("sgn", scene)
+    assert V.choose_model(scene) == "sgn"
+    strict = load_scene(ROOT / "scenarios/sloping-beach.toml", ["fluid.error_budget=0.05"])
+    assert not V.assess("sgn", strict).valid

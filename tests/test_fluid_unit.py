@@ -48,14 +48,17 @@ def test_model_none_uses_scenario_and_auto_choice(monkeypatch):
     """`auto` picks the cheapest model valid by the measured envelopes (validity.py): analytic
     for a non-breaking wave on a wall, SGN when the wall must move (two-way), OpenFOAM for
     the paper scene (H/d_w = 0.86 at the wall: beyond every measured wall point), for the
-    non-breaking run-up of sloping-beach.toml (SGN is 16 % above Synolakis's laboratory
-    run-up there) and for a wave breaking on a beach."""
+    non-breaking run-up of sloping-beach.toml at the default 5 % budget (SGN is 16 % above
+    Synolakis's laboratory run-up there; the scenario itself accepts 20 %, so SGN) and for a
+    wave breaking on a beach."""
     assert choose_model(_scene("wall-flat")) == "analytic"
     assert choose_model(_scene("paper-caisson")) == "openfoam"
-    assert choose_model(_scene("sloping-beach")) == "openfoam"
-    assert choose_model(_scene("sloping-beach", "wave.height_m=0.01")) == "sgn"
+    assert choose_model(_scene("sloping-beach", "fluid.error_budget=0.05")) == "openfoam"
+    assert choose_model(_scene("sloping-beach")) == "sgn"
+    assert choose_model(_scene("sloping-beach", "wave.height_m=0.01",
+                               "fluid.error_budget=0.05")) == "sgn"
     assert choose_model(_scene("wall-flat", 'coupling.mode="two-way"')) == "sgn"
-    plunging = _scene("sloping-beach", "wave.height_m=0.3")
+    plunging = _scene("sloping-beach", "wave.height_m=0.3", "fluid.error_budget=0.05")
     assert choose_model(plunging) == "openfoam"
     unit = FluidUnit()
     assert unit.setup(_scene("wall-flat", 'fluid.model="auto"')).info["model"] == "analytic"

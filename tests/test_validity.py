@@ -145,7 +145,7 @@ def test_scene_grid_is_matched_to_a_measured_grid():
 def test_sgn_breaking_on_the_laboratory_beach_is_outside_the_budget():
     """SGN's run-up of a wave breaking on 1:19.85 is far above Synolakis's laboratory run-up
     (the table says by how much): the envelope refuses it, and auto moves on to openfoam."""
-    sc = _scene("sloping-beach", "wave.height_m=0.3")
+    sc = _scene("sloping-beach", "wave.height_m=0.3", "fluid.error_budget=0.05")
     f = V.features(sc)
     assert f.beach_breaking
     a = V.assess("sgn", sc)
@@ -166,7 +166,7 @@ def test_beach_regime_is_the_laboratory_one_and_sgn_is_refused_in_both(hd, break
     judged against the laboratory run-up of that regime; from H/d = 0.02 up it is over the
     5 % budget (the case a new user tried, H/d = 0.04, is 30 % and more above), and auto
     moves on."""
-    sc = _scene("sloping-beach", f"wave.height_m={hd}")
+    sc = _scene("sloping-beach", f"wave.height_m={hd}", "fluid.error_budget=0.05")
     assert V.features(sc).beach_breaking is breaking
     beach = next(x for x in V.assess("sgn", sc).findings if x.feature == "beach run-up")
     key = "beach_runup_breaking" if breaking else "beach_runup_nonbreaking"

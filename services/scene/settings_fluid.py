@@ -89,6 +89,13 @@ class FluidSettings(BaseModel):
         None, ge=1e-4, le=1e3, description="OpenFOAM cell size in the far field, m (None: from "
         "fluid.resolution, or 4 times openfoam_near_cell_m when that is given)",
     )
+    openfoam_max_cells: int = Field(
+        2_000_000, ge=1, le=10**9, description="largest OpenFOAM mesh a run may "
+        "have: a scene whose mesh (estimated before meshing) has more cells is refused, "
+        "naming its cells and expected time, rather than started for days (2,000,000: three "
+        "times the largest case run on the reference machine, 709,828 cells, 2 h of CPU for "
+        "9 s of flow)",
+    )
     turbulence: Literal["laminar", "kOmegaSST", "kEpsilon"] = Field(
         "laminar",
         description="turbulence model of the OpenFOAM case: laminar (no model), or the RAS "

@@ -387,10 +387,34 @@ def check_overtopping(c: Context) -> list[Finding]:
     return out
 
 
+MESH_SIZE = "mesh size"
+
+
+def check_mesh_size(c: Context) -> list[Finding]:
+    """OpenFOAM's mesh for this scene, estimated before meshing, against
+    fluid.openfoam_max_cells: a resource limit, not a measurement (the cells grow as 1/H^2
+    with the wave height H, so a small wave on a long beach would mesh to tens of millions)."""
+    if c.model != "openfoam":
+        return []
+    try:
+        cells, near = openfoam_grid(c.scene)
+    except ValueError:  # no fluid domain: the run itself says why
+        return []
+    cap = c.scene.scenario.fluid.openfoam_max_cells
+    detail = (f"about {cells:,} cells (near cells {near:.3g} m, fluid.resolution = "
+              f"{c.scene.scenario.fluid.resolution})")
+    if cells <= cap:
+        return [Finding(MESH_SIZE, True, f"{detail}, within fluid.openfoam_max_cells = "
+                        f"{cap:,}", capability=True)]
+    return [Finding(MESH_SIZE, False, f"{detail}, above fluid.openfoam_max_cells = {cap:,}",
+                    capability=True)]
+
+
 # Every feature a scene is judged on, in the order advise lists them. A new rule (a feature
 # measured or a capability) is one more FeatureCheck here.
 FEATURE_CHECKS: tuple[FeatureCheck, ...] = (
-    check_propagation, check_wall, check_beach, check_capabilities, check_overtopping)
+    check_propagation, check_wall, check_beach, check_capabilities, check_overtopping,
+    check_mesh_size)
 
 
 @dataclass(frozen=True)
@@ -449,6 +473,9 @@ def check_model(model: str, scene: Scene) -> None:
     """Raise ScenarioError [fluid.model] if the scene is outside the model's envelope (for
     openfoam: only what it cannot do)."""
     a = assess(model, scene)
+    too_big = [x for x in a.findings if x.feature == MESH_SIZE and not x.ok]
+    if too_big:  # a resource limit: fluid.proceed_outside_validity does not lift it
+        raise ScenarioError("fluid.openfoam_max_cells", _too_big(scene, too_big[0].detail))
     bad = [x.detail for x in a.findings if not x.ok and (model != "openfoam" or x.capability)]
     if bad and not scene.scenario.fluid.proceed_outside_validity:
         raise ScenarioError(
@@ -457,6 +484,19 @@ def check_model(model: str, scene: Scene) -> None:
             + ". Choose another model (fluid.model = \"auto\" picks one; `cosim advise` says "
             "why), widen fluid.error_budget, or set fluid.proceed_outside_validity = true to "
             "run it anyway")
+
+
+def _too_big(scene: Scene, detail: str) -> str:
+    """Why an OpenFOAM run is refused for its mesh size, with its expected time and what to
+    change."""
+    est = expected_cost("openfoam", scene)
+    hours = "" if est is None else f", about {est.wall_s / 3600:,.0f} h of interFoam"
+    auto = (" (fluid.model = \"auto\" falls back to openfoam when no reduced model is valid "
+            "within fluid.error_budget)" if scene.scenario.fluid.model == "auto" else "")
+    return (f"the OpenFOAM mesh of this scene would have {detail}{hours}{auto}. Choose a "
+            "coarser fluid.resolution or a larger fluid.openfoam_near_cell_m, a reduced model "
+            "with a wider fluid.error_budget (`cosim advise` gives each model's error), or "
+            "raise fluid.openfoam_max_cells")
 
 
 def warnings(model: str, scene: Scene) -> list[str]:
@@ -495,10 +535,7 @@ def openfoam_grid(scene: Scene) -> tuple[int, float]:
     duration = scene.scenario.coupling.duration_s
     fl = build_flume(scene, sizes, max(0.0, duration - t_offset),
                      max(0.0, (x_wall - x_start) / wave.c))
-    x, _, _ = mesh._columns(fl)
-    y = mesh._rows(fl)
-    share = fl.fluid.area / ((fl.x_out - fl.x_in) * (fl.y_top - fl.y_bottom))
-    return round((len(x) - 1) * (len(y) - 1) * share), sizes.near
+    return mesh.estimated_cells(fl), sizes.near
 
 
 def grid(model: str, scene: Scene) -> tuple[int, float]:

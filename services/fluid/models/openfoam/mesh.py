@@ -204,6 +204,16 @@ def _rows(flume: Flume) -> np.ndarray:
     return _snap_lines(y, values, [swl])
 
 
+def estimated_cells(flume: Flume) -> int:
+    """Cells the cut-cell mesh of this flume will have, without meshing it: its rows times
+    its columns times the fluid's share of the flume's box (cheap, where meshing a scene of
+    millions of cells takes hours and gigabytes)."""
+    x, _, _ = _columns(flume)
+    y = _rows(flume)
+    share = flume.fluid.area / ((flume.x_out - flume.x_in) * (flume.y_top - flume.y_bottom))
+    return round((len(x) - 1) * (len(y) - 1) * share)
+
+
 def cut_cell_mesh(flume: Flume) -> Mesh2D:
     """Boxes of the row and column lines cut by the fluid regions; small cut cells merged."""
     x, _, _ = _columns(flume)
