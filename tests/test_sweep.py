@@ -260,3 +260,36 @@ def test_the_old_fluid_np_key_names_its_successor():
 
     with pytest.raises(ScenarioError, match=r"\[fluid\.np\] got 2; expected .*fluid\.processes"):
         load_scene(SCENARIO, ["fluid.np=2"])
+
+
+@pytest.mark.slow
+def test_dask_client_unpickles_nothing_a_worker_sends(tmp_path):
+    """A worker (or anything posing as one) that answers with a pickle gets it refused, not
+    run: the sweep's Dask client deserialises msgpack only. The reply here would create a
+    file when unpickled; it is never created, and the future never completes with it. A
+    plain reply still arrives."""
+    distributed = pytest.importorskip("distributed")
+    from orchestrator.studies.sweep import dask_pool
+
+    marker = tmp_path / "unpickled"
+
+    def plain(x):
+        return {"x": x, "list": [1.5, "s"], "none": None}
+
+    def hostile(path):
+        class Payload:
+            def __reduce__(self):
+                return (open, (path, "w"))
+        return Payload()
+
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster:
+        pool = dask_pool(cluster.scheduler_address, 1)
+        try:
+            assert pool.executor.submit(plain, 3).result(timeout=60) == plain(3)
+            future = pool.executor.submit(hostile, str(marker))
+            with pytest.raises(TimeoutError):
+                future.result(timeout=10)
+            assert not marker.exists()
+        finally:
+            pool.close()

@@ -355,7 +355,10 @@ def local_pool(workers: int) -> Pool:
 
 
 def dask_pool(address: str, workers: int | None) -> Pool:
-    """The executor of a dask.distributed.Client connected to `address`."""
+    """The executor of a dask.distributed.Client connected to `address`. The client accepts
+    only msgpack from the cluster (deserializers=["msgpack"]): a variant's row is plain data,
+    and nothing a scheduler or worker sends over the network is unpickled here (a pickled
+    reply is refused, logged by distributed as "Failed to deserialize")."""
     from orchestrator.cli import UserError
 
     try:
@@ -364,7 +367,8 @@ def dask_pool(address: str, workers: int | None) -> Pool:
         raise UserError("--dask needs dask.distributed: pip install "
                         "'breakwater-cosim[dask]' (or dask[distributed])") from None
     try:
-        client = Client(address, timeout=DASK_CONNECT_TIMEOUT_S, set_as_default=False)
+        client = Client(address, timeout=DASK_CONNECT_TIMEOUT_S, set_as_default=False,
+                        deserializers=["msgpack"])
     except (OSError, TimeoutError, ValueError) as exc:
         raise UserError(f"--dask: cannot reach the Dask scheduler at {address} within "
                         f"{DASK_CONNECT_TIMEOUT_S:g} s: {exc}") from None
