@@ -11,8 +11,8 @@ laboratory fits; non-breaking H/d <= 0.044, breaking above).
 DATE = "2026-12-22"
 COMMITS = (
     "analytic:default: c115cf4",
+    "openfoam:coarse: 1b66e98",
     "openfoam:coarse: 374dc16",
-    "openfoam:coarse: 9130f1c",
     "openfoam:coarse: cf4e2fa",
     "openfoam:coarse: e520071",
     "openfoam:medium: 5720a58",
@@ -22,8 +22,8 @@ COMMITS = (
     "sgn:fine: 6e260ca",
 )
 OPENFOAM_MESHES = (
-    "openfoam:coarse: blockMesh flume, dx = 0.2 h, dy = 0.04 h (openfoam code 07e2328)",
     "openfoam:coarse: fluid.resolution = coarse (openfoam code 374dc16)",
+    "openfoam:coarse: fluid.resolution = coarse (openfoam code 7221ce7)",
     "openfoam:coarse: fluid.resolution = coarse (openfoam code cf4e2fa)",
     "openfoam:coarse: fluid.resolution = coarse (openfoam code eaa09f5)",
     "openfoam:medium: blockMesh flume, dx = 0.1 h, dy = 0.02 h (openfoam code 07e2328)",
@@ -309,7 +309,7 @@ ERRORS = {
             (0.4, 1.489638),
             (0.5, 1.489458),
         ),
-        "openfoam:coarse": ((0.3, 0.338057),),
+        "openfoam:coarse": ((0.3, 0.298918),),
     },
 }
 # beach points whose tongue reached the top of the beach: their error is a lower bound
@@ -323,15 +323,14 @@ COST = {
         "points": 72,
     },
     "openfoam": {
-        "s_per_cell_step": 3.85040482287588e-06,
-        "s_per_cell_second": 0.0010017963801723679,
-        "courant_factor": 0.5525551739134773,
-        "points": 5,
+        "s_per_cell_step": 3.950461174859234e-06,
+        "s_per_cell_second": 0.001038667417282781,
+        "courant_factor": 0.6020540987476432,
+        "points": 6,
     },
 }
 # OpenFOAM points measured on an earlier mesh than this checkout's (config, case, a/h or H/d,
 # mesh, commit): not re-measured yet
 PREVIOUS_MESH = (
-    ("openfoam:coarse", "beach", 0.3, "blockMesh flume, dx = 0.2 h, dy = 0.04 h", "9130f1c"),
     ("openfoam:medium", "wall", 0.2, "blockMesh flume, dx = 0.1 h, dy = 0.02 h", "9091d50"),
 )
