@@ -117,6 +117,8 @@ def _openfoam_points(case, kind, key, x, measured, cfgs, rerun, error_of) -> lis
             p, src = found[0], f"bench/results/{env.RESULTS.name}"
             if p.get("previous_mesh"):  # not this checkout's mesh: the chart says which
                 cfg = replace(cfg, resolution=f"{cfg.resolution}, {p['mesh'].split(',')[0]}")
+        if p.get("runup_is_lower_bound"):  # its run-up tongue reached the top of the beach
+            cfg = replace(cfg, resolution=f"{cfg.resolution}, error a lower bound")
         out.append(_row(case, cfg, p, error_of(p), src))
         _print(out[-1])
     return out

@@ -15,8 +15,8 @@ COMMITS = (
     "openfoam:coarse: 374dc16",
     "openfoam:coarse: cf4e2fa",
     "openfoam:coarse: e520071",
+    "openfoam:medium: 1b66e98",
     "openfoam:medium: 5720a58",
-    "openfoam:medium: 9091d50",
     "sgn:coarse: 6e260ca",
     "sgn:default: 6e260ca",
     "sgn:fine: 6e260ca",
@@ -26,7 +26,7 @@ OPENFOAM_MESHES = (
     "openfoam:coarse: fluid.resolution = coarse (openfoam code 7221ce7)",
     "openfoam:coarse: fluid.resolution = coarse (openfoam code cf4e2fa)",
     "openfoam:coarse: fluid.resolution = coarse (openfoam code eaa09f5)",
-    "openfoam:medium: blockMesh flume, dx = 0.1 h, dy = 0.02 h (openfoam code 07e2328)",
+    "openfoam:medium: fluid.resolution = medium (openfoam code 7221ce7)",
     "openfoam:medium: fluid.resolution = medium (openfoam code cf4e2fa)",
 )
 CONFIGS = {
@@ -89,7 +89,7 @@ ERRORS = {
             (0.5, -0.155932),
         ),
         "openfoam:coarse": ((0.1, -0.00278), (0.2, -0.006575), (0.3, -0.011836), (0.4, -0.019781)),
-        "openfoam:medium": ((0.2, -0.009876), (0.4, -0.014513)),
+        "openfoam:medium": ((0.2, -0.004394), (0.4, -0.014513)),
     },
     "wall_force": {
         "analytic:default": (
@@ -141,7 +141,7 @@ ERRORS = {
             (0.5, -0.049529),
         ),
         "openfoam:coarse": ((0.1, -0.005612), (0.2, -0.006734), (0.3, -0.008645), (0.4, -0.013877)),
-        "openfoam:medium": ((0.2, 0.011811), (0.4, -0.010221)),
+        "openfoam:medium": ((0.2, -0.005029), (0.4, -0.010221)),
     },
     "propagation_height": {
         "analytic:default": (
@@ -209,7 +209,7 @@ ERRORS = {
             (0.7, -0.150974),
         ),
         "openfoam:coarse": ((0.1, -0.001629), (0.2, -0.005587), (0.3, -0.011083), (0.4, -0.020357)),
-        "openfoam:medium": ((0.2, -0.008482), (0.4, -0.013848)),
+        "openfoam:medium": ((0.2, -0.003748), (0.4, -0.013848)),
     },
     "propagation_speed": {
         "analytic:default": (
@@ -277,7 +277,7 @@ ERRORS = {
             (0.7, -0.010902),
         ),
         "openfoam:coarse": ((0.1, -0.0034), (0.2, 0.001523), (0.3, -0.000744), (0.4, 0.005632)),
-        "openfoam:medium": ((0.2, 0.001487), (0.4, 0.002602)),
+        "openfoam:medium": ((0.2, 0.000249), (0.4, 0.002602)),
     },
     "beach_runup_nonbreaking": {
         "sgn:coarse": ((0.01, 0.04915), (0.02, 0.162147), (0.03, 0.227382), (0.04, 0.263204)),
@@ -323,14 +323,12 @@ COST = {
         "points": 72,
     },
     "openfoam": {
-        "s_per_cell_step": 3.950461174859234e-06,
-        "s_per_cell_second": 0.001038667417282781,
-        "courant_factor": 0.6020540987476432,
-        "points": 6,
+        "s_per_cell_step": 4.0505175268425876e-06,
+        "s_per_cell_second": 0.0010755384543931943,
+        "courant_factor": 0.5525551739134773,
+        "points": 7,
     },
 }
 # OpenFOAM points measured on an earlier mesh than this checkout's (config, case, a/h or H/d,
 # mesh, commit): not re-measured yet
-PREVIOUS_MESH = (
-    ("openfoam:medium", "wall", 0.2, "blockMesh flume, dx = 0.1 h, dy = 0.02 h", "9091d50"),
-)
+PREVIOUS_MESH = ()
