@@ -398,7 +398,7 @@ def check_mesh_size(c: Context) -> list[Finding]:
         return []
     try:
         cells, near = openfoam_grid(c.scene)
-    except ValueError:  # no fluid domain: the run itself says why
+    except Exception:  # no flume for this scene (a wave too long, ...): the run says why
         return []
     cap = c.scene.scenario.fluid.openfoam_max_cells
     detail = (f"about {cells:,} cells (near cells {near:.3g} m, fluid.resolution = "
