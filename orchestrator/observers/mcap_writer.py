@@ -223,6 +223,12 @@ def _read_exact(f, n: int) -> bytes | None:
     return b"".join(chunks)
 
 
+def _failed(message: str, windows: int) -> dict:
+    """The status a log ends with when the writer, not the orchestrator, has to end it."""
+    return {"status": "failed", "windows": windows, "message": message,
+            "unit": "orchestrator", "signal": "", "window": windows, "wall_s": 0.0}
+
+
 def main(argv: list[str]) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)  # `docker stop` signals the whole group
@@ -255,10 +261,8 @@ def main(argv: list[str]) -> int:
                 f.discard()  # the run never started: leave no log at all
                 return 0
             if head is None:
-                enc.finish({"status": "failed", "windows": windows,
-                            "message": "the orchestrator stopped without finishing the run",
-                            "unit": "orchestrator", "signal": "", "window": windows,
-                            "wall_s": 0.0})
+                enc.finish(_failed("the orchestrator stopped without finishing the run",
+                                   windows))
                 break
             body = _read_exact(src, HEADER.unpack(head)[0])
             if body is None:
@@ -270,10 +274,7 @@ def main(argv: list[str]) -> int:
                 if not started:
                     f.discard()
                     return 2
-                enc.finish({"status": "failed", "windows": windows,
-                            "message": "the MCAP writer received a malformed frame",
-                            "unit": "orchestrator", "signal": "", "window": windows,
-                            "wall_s": 0.0})
+                enc.finish(_failed("the MCAP writer received a malformed frame", windows))
                 f.close()
                 return 2
             if kind == "scene":
